@@ -1,0 +1,443 @@
+"""The Taichi height-field engine: one kernel launch per step, integer state, gather form.
+
+State per cell (all integers, see :mod:`ca_river.params` for the units):
+
+- ``static``: static height (quanta);
+- ``mobile``: the rolling layer's thickness (quanta);
+- ``vel_x``, ``vel_y``: the rolling layer's velocity (its directional memory);
+- ``flight`` (only with saltation): steps a landing grain still flies before it can settle.
+
+One step is four passes of one kernel, each a parallel loop that writes only its own
+cell, so no result depends on the order cells are visited and no atomics touch the
+state (integer atomics only count the outflow and the injected mass):
+
+1. exchange: static ground steeper than its Phi0 releases mass into the rolling
+   layer; slow rolling mass settles where the bed is below Phi1, or where it is thin
+   (thinner than h_stop(slope)) and the bed below Phi0, up to the Phi0 capacity;
+2. motion: gravity along the surface gradient and Coulomb friction at tan(Phi1)
+   update the velocity (capped so that the run-out on the floor is delta_r); each
+   cell's rolling mass moves as a block displaced by v*dt, split over the cell and
+   its x, y and diagonal neighbours by area (corner transport upwind), with
+   stochastic rounding of the integer shares from a counter-based hash;
+3. gather: each cell sums what its neighbours sent it, with its momentum;
+4. source: the funnel's quanta land on the jet's cells with the outward saltation
+   velocity.
+
+Optional rule terms exist only when the scene turns them on (``ti.static`` flags):
+a field for flight only with saltation, a field of Phi0 only with quenched noise, a
+wall mask only for a closed cylinder, outflow counting only on the open table.
+"""
+
+
+import numpy as np
+import taichi as ti
+
+from .params import INV_DIST, NEIGH8, STENCIL, UNIT8, Params, VEL_ONE
+
+_INITIALISED: dict = {}
+
+
+def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
+    """Start Taichi once per process on ``arch`` ('cpu', 'vulkan', 'cuda' or 'auto').
+
+    Returns the name of the arch actually in use. Calling it again with the same
+    settings is free; with other settings it restarts the runtime.
+    """
+    import os
+
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    key = (arch, threads)
+    if _INITIALISED.get("key") == key:
+        return _INITIALISED["arch"]
+    archs = {"cpu": ti.cpu, "vulkan": ti.vulkan, "cuda": ti.cuda, "auto": None}
+    kwargs = dict(default_ip=ti.i32, default_fp=ti.f32, fast_math=False, offline_cache=True,
+                  log_level=ti.ERROR, random_seed=0)
+    if threads:
+        kwargs["cpu_max_num_threads"] = int(threads)
+    if arch == "auto":
+        ti.init(arch=[ti.cuda, ti.vulkan, ti.cpu], **kwargs)
+    else:
+        ti.init(arch=archs[arch], **kwargs)
+    used = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
+    if arch in ("vulkan", "cuda") and used != arch:
+        raise RuntimeError(f"--arch {arch} was asked for but Taichi fell back to {used}")
+    _INITIALISED.update(key=key, arch=used)
+    return used
+
+
+@ti.func
+def _mix32(x):
+    x ^= x >> ti.u32(16)
+    x *= ti.u32(0x7FEB352D)
+    x ^= x >> ti.u32(15)
+    x *= ti.u32(0x846CA68B)
+    x ^= x >> ti.u32(16)
+    return x
+
+
+@ti.func
+def _rand24(seed_key, step, cell):
+    """A uniform integer in [0, 2^24) from (seed, step, cell): the same on every backend."""
+    x = _mix32(ti.cast(cell, ti.u32) ^ _mix32(ti.cast(step, ti.u32) ^ seed_key))
+    return ti.cast(x >> ti.u32(8), ti.i64)
+
+
+@ti.func
+def _isqrt(x):
+    """Exact integer square root of a non-negative i64 (float estimate, then corrected)."""
+    r = ti.cast(ti.sqrt(ti.cast(x, ti.f32)), ti.i64)
+    while r * r > x:
+        r -= 1
+    while (r + 1) * (r + 1) <= x:
+        r += 1
+    return r
+
+
+@ti.func
+def _sdiv(a, b):
+    """Division rounding towards zero, so that mirrored inputs give mirrored results."""
+    q = a // b
+    if a < 0:
+        q = -((-a) // b)
+    return q
+
+
+def seed_key(seed: int) -> int:
+    """The 32-bit key the hash mixes with step and cell (host side)."""
+    return (seed * 0x9E3779B9 + 0x632BE5AB) & 0xFFFFFFFF
+
+
+@ti.data_oriented
+class Engine:
+    """A lattice and its step kernel, compiled for one scene's rule flags.
+
+    Parameters
+    ----------
+    params : Params
+        The scene's integer constants (:func:`ca_river.params.make_params`).
+
+    Examples
+    --------
+    >>> from ca_river.scene import resolve_scene
+    >>> from ca_river.params import make_params
+    >>> _ = init_taichi("cpu")
+    >>> eng = Engine(make_params(resolve_scene({"lattice": {"size_cm": 2.0}})))
+    >>> eng.advance(20)
+    >>> eng.mass_balance()["residual"]
+    0
+    """
+
+    def __init__(self, params: Params):
+        self.p = p = params
+        n = (p.nx, p.ny)
+        self.static = ti.field(ti.i32, n)
+        self.mobile = ti.field(ti.i32, n)
+        self.vel_x = ti.field(ti.i32, n)
+        self.vel_y = ti.field(ti.i32, n)
+        # scratch of one step: exchanged heights, moved velocity, shares sent
+        self.static2 = ti.field(ti.i32, n)
+        self.mobile2 = ti.field(ti.i32, n)
+        self.speed2 = ti.field(ti.i32, n)
+        self.vel2_x = ti.field(ti.i32, n)
+        self.vel2_y = ti.field(ti.i32, n)
+        self.send = ti.field(ti.i32, n + (8,))
+        self.use_flight = p.saltation
+        self.use_noise = p.quenched_noise
+        self.use_wall = p.wall is not None
+        self.open_edge = p.boundary == "bcii"
+        if self.use_flight:
+            self.flight = ti.field(ti.i32, n)
+            self.flight2 = ti.field(ti.i32, n)
+        if self.use_noise:
+            self.rest_slope = ti.field(ti.i64, n)
+            self.rest_slope.from_numpy(p.rest_slope_field)
+        if self.use_wall:
+            self.wall = ti.field(ti.i32, n)
+            self.wall.from_numpy(p.wall)
+        n_jet = len(p.jet_cells)
+        self.jet_cell = ti.Vector.field(2, ti.i32, n_jet)
+        self.jet_cell.from_numpy(p.jet_cells)
+        self.jet_weight = ti.field(ti.i64, n_jet)
+        self.jet_weight.from_numpy(p.jet_weights)
+        self.jet_vel = ti.Vector.field(2, ti.i32, n_jet)
+        self.jet_vel.from_numpy(p.jet_vel.astype(np.int32))
+        # counters: per step (integer atomics, exact), then accumulated once per step
+        self.step_out = ti.field(ti.i32, ())
+        self.step_in = ti.field(ti.i32, ())
+        self.total_out = ti.field(ti.i64, ())
+        self.total_in = ti.field(ti.i64, ())
+        self.stencil = ti.Vector.field(2, ti.i32, len(STENCIL))
+        self.stencil.from_numpy(np.array(STENCIL, dtype=np.int32))
+        self.inv_dist = ti.field(ti.i64, len(STENCIL))
+        self.inv_dist.from_numpy(np.array(INV_DIST, dtype=np.int64))
+        self.step_count = 0
+        self.seed_key = seed_key(p.seed)
+
+    # ---- cell classification -------------------------------------------------
+    @ti.func
+    def _inside(self, i, j):
+        return 0 <= i < self.p.nx and 0 <= j < self.p.ny
+
+    @ti.func
+    def _is_wall(self, i, j):
+        """A cell mass cannot enter: a cylinder wall, or off the lattice on a closed boundary."""
+        blocked = False
+        if not self._inside(i, j):
+            blocked = ti.static(not self.open_edge)
+        else:
+            if ti.static(self.use_wall):
+                blocked = self.wall[i, j] != 0
+        return blocked
+
+    @ti.func
+    def _rest(self, i, j):
+        value = ti.i64(self.p.rest_slope)
+        if ti.static(self.use_noise):
+            value = self.rest_slope[i, j]
+        return value
+
+    # ---- the step ------------------------------------------------------------
+    @ti.kernel
+    def _step(self, step: ti.i32, inject_before: ti.i64, inject_after: ti.i64):
+        # 1. exchange between static ground and the rolling layer
+        for i, j in self.static:
+            hc = self.static[i, j]
+            mc = self.mobile[i, j]
+            h_new = hc
+            m_new = mc
+            if not self._is_wall(i, j):
+                rest = self._rest(i, j)
+                steepest = ti.i64(0)
+                capacity = ti.i64(1 << 40)
+                release = ti.i64(0)
+                for k in ti.static(range(len(STENCIL))):
+                    di, dj = ti.static(STENCIL[k])
+                    ni, nj = i + di, j + dj
+                    if not self._is_wall(ni, nj):
+                        hn = 0
+                        if self._inside(ni, nj):
+                            hn = self.static[ni, nj]
+                        drop = ti.i64(hc - hn)
+                        inv = ti.static(INV_DIST[k])
+                        slope = drop * inv
+                        steepest = ti.max(steepest, slope)
+                        capacity = ti.min(capacity, rest // inv - drop)
+                        if slope > rest:
+                            release = ti.max(release, (slope - (rest - self.p.relax_drop)) // inv)
+                if steepest > rest:
+                    x = ti.min((release + 1) // 2, ti.i64(hc))
+                    x = ti.max(x, ti.i64(1))
+                    h_new = hc - ti.cast(x, ti.i32)
+                    m_new = mc + ti.cast(x, ti.i32)
+                    if mc > 0:  # released grains start at rest: the layer's momentum is shared
+                        self.vel_x[i, j] = ti.cast(_sdiv(ti.i64(self.vel_x[i, j]) * mc, ti.i64(m_new)), ti.i32)
+                        self.vel_y[i, j] = ti.cast(_sdiv(ti.i64(self.vel_y[i, j]) * mc, ti.i64(m_new)), ti.i32)
+                elif mc > 0:
+                    flying = False
+                    if ti.static(self.use_flight):
+                        flying = self.flight[i, j] > 0
+                    vx = ti.i64(self.vel_x[i, j])
+                    vy = ti.i64(self.vel_y[i, j])
+                    slow = vx * vx + vy * vy <= ti.i64(self.p.stop_speed) * self.p.stop_speed
+                    if slow and not flying:
+                        stop = steepest < self.p.stop_slope
+                        if ti.static(self.p.thin_layer):
+                            # h_stop(s) = c (tan Phi0 - s) / (s - tan Phi1), cross-multiplied
+                            if not stop and steepest < rest:
+                                stop = ti.i64(mc) * (steepest - self.p.stop_slope) < \
+                                    ti.i64(self.p.h_stop_quanta) * (rest - steepest)
+                        if stop:
+                            dep = ti.min(ti.i64(mc), ti.max(capacity, ti.i64(0)))
+                            h_new = hc + ti.cast(dep, ti.i32)
+                            m_new = mc - ti.cast(dep, ti.i32)
+            self.static2[i, j] = h_new
+            self.mobile2[i, j] = m_new
+
+        # 2. motion: speed from the slope along the flow, shares to the 8 neighbours
+        for i, j in self.static:
+            m = self.mobile2[i, j]
+            vx_out = 0
+            vy_out = 0
+            speed_out = 0
+            for k in ti.static(range(8)):
+                self.send[i, j, k] = 0
+            if m > 0 and not self._is_wall(i, j):
+                hc = ti.i64(self.static2[i, j] + m)
+                vx = ti.i64(self.vel_x[i, j])
+                vy = ti.i64(self.vel_y[i, j])
+                speed = _isqrt(vx * vx + vy * vy)
+                # weights: the drop's slope to each neighbour plus the inertia of the layer
+                weight = ti.Vector([ti.i64(0)] * 8)
+                slope = ti.Vector([ti.i64(0)] * 8)
+                total = ti.i64(0)
+                for k in ti.static(range(8)):
+                    di, dj = ti.static(NEIGH8[k])
+                    ni, nj = i + di, j + dj
+                    if not self._is_wall(ni, nj):
+                        hn = ti.i64(0)
+                        if self._inside(ni, nj):
+                            hn = ti.i64(self.static2[ni, nj] + self.mobile2[ni, nj])
+                        slope[k] = (hc - hn) * ti.static(INV_DIST[k])
+                        w = slope[k]
+                        if ti.static(self.p.directional):
+                            ex, ey = ti.static(UNIT8[k])
+                            along = (vx * ex + vy * ey) // VEL_ONE
+                            w += along * self.p.inertia_slope // self.p.vmax
+                        weight[k] = ti.max(w, ti.i64(0))
+                        total += weight[k]
+                if total > 0:
+                    # gravity pulls along the steepest drop (isotropic on a plane, unlike the mean)
+                    along_slope = ti.i64(0)
+                    for k in ti.static(range(8)):
+                        along_slope = ti.max(along_slope, slope[k])
+                    flying = False
+                    if ti.static(self.use_flight):
+                        flying = self.flight[i, j] > 0
+                    speed += _sdiv(along_slope * self.p.gravity_gain, ti.i64(1) << 32)
+                    if not flying:
+                        speed -= self.p.friction
+                    speed = ti.min(ti.max(speed, ti.i64(0)), ti.i64(self.p.vmax))
+                    u = ti.i64(0)
+                    if ti.static(self.p.random):
+                        u = _rand24(self.seed_key, step, i * self.p.ny + j) << 4
+                    mm = ti.i64(m) * speed
+                    cum = ti.i64(0)
+                    sent_before = ti.i64(0)
+                    lost = 0
+                    for k in ti.static(range(8)):
+                        cum += weight[k] * 65536 // total
+                        sent = (mm * cum + u) // (ti.i64(VEL_ONE) << 16)
+                        share = ti.cast(sent - sent_before, ti.i32)
+                        sent_before = sent
+                        self.send[i, j, k] = share
+                        if ti.static(self.open_edge):
+                            di, dj = ti.static(NEIGH8[k])
+                            if not self._inside(i + di, j + dj):
+                                lost += share
+                    if ti.static(self.open_edge):
+                        if lost > 0:
+                            self.step_out[None] += lost
+                    speed_out = ti.cast(speed, ti.i32)
+                    # the layer keeps moving along its mean outflow direction
+                    dir_x = ti.i64(0)
+                    dir_y = ti.i64(0)
+                    for k in ti.static(range(8)):
+                        ex, ey = ti.static(UNIT8[k])
+                        dir_x += (weight[k] >> 8) * ex
+                        dir_y += (weight[k] >> 8) * ey
+                    norm = _isqrt(dir_x * dir_x + dir_y * dir_y)
+                    if norm > 0:
+                        vx_out = ti.cast(_sdiv(dir_x * speed, norm), ti.i32)
+                        vy_out = ti.cast(_sdiv(dir_y * speed, norm), ti.i32)
+                if ti.static(self.use_flight):
+                    self.flight2[i, j] = ti.max(self.flight[i, j] - 1, 0)
+            self.speed2[i, j] = speed_out
+            self.vel2_x[i, j] = vx_out
+            self.vel2_y[i, j] = vy_out
+
+        # 3. gather what the neighbours sent, with its momentum and flight
+        for i, j in self.static:
+            if not self._is_wall(i, j):
+                stay = self.mobile2[i, j]
+                for k in ti.static(range(8)):
+                    stay -= self.send[i, j, k]
+                mass = ti.i64(stay)
+                mom_x = ti.i64(0)
+                mom_y = ti.i64(0)
+                fly = ti.i64(0)
+                if ti.static(self.use_flight):
+                    fly = ti.i64(stay) * self.flight2[i, j]
+                if stay > 0:  # what stays is the upstream part of a moving layer
+                    mom_x = ti.i64(stay) * self.vel2_x[i, j]
+                    mom_y = ti.i64(stay) * self.vel2_y[i, j]
+                for k in ti.static(range(8)):
+                    di, dj = ti.static(NEIGH8[k])
+                    si, sj = i - di, j - dj      # the sender whose k-th neighbour we are
+                    if self._inside(si, sj):
+                        got = self.send[si, sj, k]
+                        if got > 0:
+                            ex, ey = ti.static(UNIT8[k])
+                            along = ti.i64(got) * self.speed2[si, sj]
+                            mass += got
+                            mom_x += _sdiv(along * ex, ti.i64(VEL_ONE))
+                            mom_y += _sdiv(along * ey, ti.i64(VEL_ONE))
+                            if ti.static(self.use_flight):
+                                fly += ti.i64(got) * self.flight2[si, sj]
+                vx_new = 0
+                vy_new = 0
+                fly_new = 0
+                if mass > 0:
+                    vx_new = ti.cast(_sdiv(mom_x, mass), ti.i32)
+                    vy_new = ti.cast(_sdiv(mom_y, mass), ti.i32)
+                    fly_new = ti.cast(fly // mass, ti.i32)
+                self.static[i, j] = self.static2[i, j]
+                self.mobile[i, j] = ti.cast(mass, ti.i32)
+                self.vel_x[i, j] = vx_new
+                self.vel_y[i, j] = vy_new
+                if ti.static(self.use_flight):
+                    self.flight[i, j] = fly_new
+
+        # 4. the funnel: this step's quanta, shared over the jet's cells
+        for k in self.jet_weight:
+            w = self.jet_weight[k]
+            add = (inject_after * w) // self.p.jet_weight_total - (inject_before * w) // self.p.jet_weight_total
+            if add > 0:
+                c = self.jet_cell[k]
+                old = ti.i64(self.mobile[c])
+                total = old + add
+                v = self.jet_vel[k]
+                self.vel_x[c] = ti.cast(_sdiv(old * self.vel_x[c] + add * v[0], total), ti.i32)
+                self.vel_y[c] = ti.cast(_sdiv(old * self.vel_y[c] + add * v[1], total), ti.i32)
+                if ti.static(self.use_flight):
+                    self.flight[c] = ti.cast((old * self.flight[c] + add * self.p.flight_steps) // total, ti.i32)
+                self.mobile[c] = ti.cast(total, ti.i32)
+                self.step_in[None] += ti.cast(add, ti.i32)
+
+        # 5. exact bookkeeping, once per step
+        for _ in range(1):
+            self.total_out[None] += self.step_out[None]
+            self.total_in[None] += self.step_in[None]
+            self.step_out[None] = 0
+            self.step_in[None] = 0
+
+    # ---- host side -------------------------------------------------------------
+    def advance(self, steps: int) -> None:
+        """Run ``steps`` steps (one kernel launch each)."""
+        p = self.p
+        for _ in range(int(steps)):
+            s = self.step_count
+            self._step(s, p.injected_by_step(s), p.injected_by_step(s + 1))
+            self.step_count = s + 1
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The lattice state as numpy arrays (integer units)."""
+        out = {"static": self.static.to_numpy(), "mobile": self.mobile.to_numpy(),
+               "vel_x": self.vel_x.to_numpy(), "vel_y": self.vel_y.to_numpy()}
+        if self.use_flight:
+            out["flight"] = self.flight.to_numpy()
+        return out
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        """Set the lattice state from arrays shaped like :meth:`state`'s."""
+        self.static.from_numpy(state["static"].astype(np.int32))
+        self.mobile.from_numpy(state["mobile"].astype(np.int32))
+        self.vel_x.from_numpy(state.get("vel_x", np.zeros_like(state["static"])).astype(np.int32))
+        self.vel_y.from_numpy(state.get("vel_y", np.zeros_like(state["static"])).astype(np.int32))
+        if self.use_flight:
+            self.flight.from_numpy(state.get("flight", np.zeros_like(state["static"])).astype(np.int32))
+
+    def counters(self) -> tuple[int, int]:
+        """(injected, outflow) quanta since the start."""
+        return int(self.total_in[None]), int(self.total_out[None])
+
+    def set_counters(self, injected: int, outflow: int) -> None:
+        self.total_in[None] = injected
+        self.total_out[None] = outflow
+
+    def mass_balance(self) -> dict[str, int]:
+        """Exact mass bookkeeping in quanta: injected = on lattice + outflow + residual."""
+        st = self.state()
+        on = int(st["static"].sum(dtype=np.int64) + st["mobile"].sum(dtype=np.int64))
+        injected, outflow = self.counters()
+        return {"injected": injected, "on_lattice": on, "outflow": outflow,
+                "residual": injected - on - outflow}
