@@ -305,10 +305,16 @@ class Engine:
                     sent_before = ti.i64(0)
                     lost = 0
                     for k in ti.static(range(8)):
-                        cum += weight[k] * 65536 // total
-                        sent = (mm * cum + u) // (ti.i64(VEL_ONE) << 16)
-                        share = ti.cast(sent - sent_before, ti.i32)
-                        sent_before = sent
+                        share = 0
+                        if ti.static(self.p.random):
+                            # cumulative stochastic rounding: unbiased, and never more than m in all
+                            cum += weight[k] * 65536 // total
+                            sent = (mm * cum + u) // (ti.i64(VEL_ONE) << 16)
+                            share = ti.cast(sent - sent_before, ti.i32)
+                            sent_before = sent
+                        else:
+                            # each share floored on its own: mirror-symmetric, for the symmetry tests
+                            share = ti.cast(mm * (weight[k] * 65536 // total) // (ti.i64(VEL_ONE) << 16), ti.i32)
                         self.send[i, j, k] = share
                         if ti.static(self.open_edge):
                             di, dj = ti.static(NEIGH8[k])

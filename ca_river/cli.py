@@ -1,0 +1,102 @@
+"""The ``ca-river`` command line.
+
+Exit status: 0 done; 2 bad input (one sentence on stderr, nothing already written is
+lost); 1 an internal error (a bug: please report the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import SceneError
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="ca-river", description="Revolving-river sandpile simulator (Taichi cellular automaton).")
+    ap.add_argument("--version", action="version", version=f"ca-river {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run a scene (default: the built-in BCII scene)")
+    run.add_argument("scene", nargs="?", default="bcii", help="a built-in scene name or a TOML file (default: bcii)")
+    run.add_argument("--out", type=Path, default=None, help="output folder (default: runs/SCENE)")
+    run.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scene key, e.g. --set source.flux_cm3_s=0.25 (repeatable)")
+    run.add_argument("--gif", action="store_true", help="render frames/*.png and pile.gif")
+    run.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+    run.add_argument("--arch", choices=("cpu", "vulkan", "cuda", "auto"), default="cpu", help="Taichi backend (default: cpu)")
+    run.add_argument("--force", action="store_true", help="overwrite a complete run in --out")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    sub.add_parser("scenes", help="list the built-in scenes")
+    sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
+    sub.add_parser("presets", help="list the rule presets in rules/")
+    render = sub.add_parser("render", help="redraw frames and pile.gif of a run from its snapshots")
+    render.add_argument("run_dir", type=Path)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    args = _parser().parse_args(argv)
+    try:
+        return _dispatch(args)
+    except SceneError as exc:
+        print(f"ca-river: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ca-river: interrupted.", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args) -> int:
+    from . import data
+    from .scene import describe_keys, load_scene
+
+    if args.command == "scenes":
+        for name in data.names("scenes"):
+            print(f"{name:16s} {_description('scenes', name)}")
+        return 0
+    if args.command == "presets":
+        for name in data.names("rules"):
+            print(f"{name:16s} {_description('rules', name)}")
+        return 0
+    if args.command == "keys":
+        for name, default, unit, meaning in describe_keys():
+            print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
+        return 0
+    if args.command == "render":
+        from .render import render_run
+
+        print(render_run(args.run_dir))
+        return 0
+    if args.threads is not None and args.threads < 1:
+        raise SceneError(f"--threads must be at least 1, not {args.threads}.")
+    scene, name = load_scene(args.scene, args.sets)
+    out = args.out or Path("runs") / name
+    from .runner import run_scene
+
+    summary = run_scene(scene, out, arch=args.arch, threads=args.threads, gif=args.gif,
+                        force=args.force, progress=not args.quiet)
+    mass = summary["mass"]
+    print(f"{out}: {summary['steps']} steps, {summary['sim_time_s']:.1f} s simulated in {summary['wall_s']:.1f} s on {summary['arch']}; "
+          f"radius {summary['final']['radius_cm']:.2f} cm; mass injected {mass['injected_cm3']:.3f} cm^3, "
+          f"on lattice {mass['on_lattice_cm3']:.3f}, outflow {mass['outflow_cm3']:.3f}, residual {mass['residual_cm3']:g}")
+    return 0
+
+
+def _description(kind: str, name: str) -> str:
+    from . import data
+    from .scene import read_toml
+
+    try:
+        return str(read_toml(data.find(kind, name)).get("description", ""))
+    except SceneError:
+        return "(unreadable)"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
