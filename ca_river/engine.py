@@ -183,7 +183,8 @@ class Engine:
         """A cell mass cannot enter: a cylinder wall, or off the lattice on a closed boundary."""
         blocked = False
         if not self._inside(i, j):
-            blocked = ti.static(not self.open_edge)
+            if ti.static(not self.open_edge):
+                blocked = True
         else:
             if ti.static(self.use_wall):
                 blocked = self.wall[i, j] != 0
@@ -211,19 +212,17 @@ class Engine:
                 capacity = ti.i64(1 << 40)
                 release = ti.i64(0)
                 for k in ti.static(range(len(STENCIL))):
-                    di, dj = ti.static(STENCIL[k])
-                    ni, nj = i + di, j + dj
+                    ni, nj = i + ti.static(STENCIL[k][0]), j + ti.static(STENCIL[k][1])
                     if not self._is_wall(ni, nj):
                         hn = 0
                         if self._inside(ni, nj):
                             hn = self.static[ni, nj]
                         drop = ti.i64(hc - hn)
-                        inv = ti.static(INV_DIST[k])
-                        slope = drop * inv
+                        slope = drop * ti.static(INV_DIST[k])
                         steepest = ti.max(steepest, slope)
-                        capacity = ti.min(capacity, rest // inv - drop)
+                        capacity = ti.min(capacity, rest // ti.static(INV_DIST[k]) - drop)
                         if slope > rest:
-                            release = ti.max(release, (slope - (rest - self.p.relax_drop)) // inv)
+                            release = ti.max(release, (slope - (rest - self.p.relax_drop)) // ti.static(INV_DIST[k]))
                 if steepest > rest:
                     x = ti.min((release + 1) // 2, ti.i64(hc))
                     x = ti.max(x, ti.i64(1))
@@ -271,8 +270,7 @@ class Engine:
                 slope = ti.Vector([ti.i64(0)] * 8)
                 total = ti.i64(0)
                 for k in ti.static(range(8)):
-                    di, dj = ti.static(NEIGH8[k])
-                    ni, nj = i + di, j + dj
+                    ni, nj = i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])
                     if not self._is_wall(ni, nj):
                         hn = ti.i64(0)
                         if self._inside(ni, nj):
@@ -280,8 +278,7 @@ class Engine:
                         slope[k] = (hc - hn) * ti.static(INV_DIST[k])
                         w = slope[k]
                         if ti.static(self.p.directional):
-                            ex, ey = ti.static(UNIT8[k])
-                            along = (vx * ex + vy * ey) // VEL_ONE
+                            along = (vx * ti.static(UNIT8[k][0]) + vy * ti.static(UNIT8[k][1])) // VEL_ONE
                             w += along * self.p.inertia_slope // self.p.vmax
                         weight[k] = ti.max(w, ti.i64(0))
                         total += weight[k]
@@ -317,8 +314,7 @@ class Engine:
                             share = ti.cast(mm * (weight[k] * 65536 // total) // (ti.i64(VEL_ONE) << 16), ti.i32)
                         self.send[i, j, k] = share
                         if ti.static(self.open_edge):
-                            di, dj = ti.static(NEIGH8[k])
-                            if not self._inside(i + di, j + dj):
+                            if not self._inside(i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])):
                                 lost += share
                     if ti.static(self.open_edge):
                         if lost > 0:
@@ -328,9 +324,8 @@ class Engine:
                     dir_x = ti.i64(0)
                     dir_y = ti.i64(0)
                     for k in ti.static(range(8)):
-                        ex, ey = ti.static(UNIT8[k])
-                        dir_x += (weight[k] >> 8) * ex
-                        dir_y += (weight[k] >> 8) * ey
+                        dir_x += (weight[k] >> 8) * ti.static(UNIT8[k][0])
+                        dir_y += (weight[k] >> 8) * ti.static(UNIT8[k][1])
                     norm = _isqrt(dir_x * dir_x + dir_y * dir_y)
                     if norm > 0:
                         vx_out = ti.cast(_sdiv(dir_x * speed, norm), ti.i32)
@@ -357,16 +352,14 @@ class Engine:
                     mom_x = ti.i64(stay) * self.vel2_x[i, j]
                     mom_y = ti.i64(stay) * self.vel2_y[i, j]
                 for k in ti.static(range(8)):
-                    di, dj = ti.static(NEIGH8[k])
-                    si, sj = i - di, j - dj      # the sender whose k-th neighbour we are
+                    si, sj = i - ti.static(NEIGH8[k][0]), j - ti.static(NEIGH8[k][1])  # we are its k-th neighbour
                     if self._inside(si, sj):
                         got = self.send[si, sj, k]
                         if got > 0:
-                            ex, ey = ti.static(UNIT8[k])
                             along = ti.i64(got) * self.speed2[si, sj]
                             mass += got
-                            mom_x += _sdiv(along * ex, ti.i64(VEL_ONE))
-                            mom_y += _sdiv(along * ey, ti.i64(VEL_ONE))
+                            mom_x += _sdiv(along * ti.static(UNIT8[k][0]), ti.i64(VEL_ONE))
+                            mom_y += _sdiv(along * ti.static(UNIT8[k][1]), ti.i64(VEL_ONE))
                             if ti.static(self.use_flight):
                                 fly += ti.i64(got) * self.flight2[si, sj]
                 vx_new = 0

@@ -1,0 +1,74 @@
+"""The rules' promises: stability after relaxing, run-out on the floor, symmetry, flags."""
+
+import numpy as np
+import pytest
+
+from ca_river.params import VEL_ONE
+from conftest import SMALL, build, static_slope_excess, steps_for
+
+
+def test_no_static_slope_above_rest_angle_after_relaxing():
+    eng = build(SMALL + ["source.pour_s=4"])
+    eng.advance(steps_for(eng, 4.0))
+    assert eng.state()["mobile"].sum() > 0
+    eng.advance(steps_for(eng, 3.0))
+    st = eng.state()
+    assert st["mobile"].sum() == 0, "the pile should have come to rest"
+    assert static_slope_excess(eng) <= 0
+
+
+def test_mass_released_on_the_floor_stops_within_the_runout():
+    eng = build(["lattice.size_cm=3", "source.flux_cm3_s=0", "material.runout_cm=0.4",
+                 "rules.quenched_noise_deg=0"])
+    p = eng.p
+    n = p.nx
+    st = {k: np.zeros((n, n), dtype=np.int32) for k in ("static", "mobile", "vel_x", "vel_y")}
+    i0, j0 = 5, n // 2
+    st["mobile"][i0, j0] = 40  # a thin packet, at full speed along +i
+    st["vel_x"][i0, j0] = p.vmax
+    eng.load_state(st)
+    eng.advance(400)
+    out = eng.state()
+    assert out["mobile"].sum() == 0
+    ii, jj = np.nonzero(out["static"])
+    travel_cells = np.hypot(ii - i0, jj - j0).max()
+    runout_cells = 0.4 / p.dx_cm
+    assert abs(travel_cells - runout_cells) <= 1.0, travel_cells
+
+
+def _symmetric_engine():
+    # even lattice, jet centred between cells, no randomness: the scene has the square's symmetry
+    return build(["lattice.size_cm=2.4", "source.flux_cm3_s=0.6", "rules.random=false",
+                  "rules.quenched_noise_deg=0"])
+
+
+def test_symmetric_scene_stays_symmetric_under_the_lattice_group():
+    eng = _symmetric_engine()
+    eng.advance(1500)
+    st = eng.state()
+    h, m = st["static"], st["mobile"]
+    assert h.sum() > 0
+    for op in (np.rot90, np.transpose, np.flipud, np.fliplr, lambda a: np.rot90(a, 2)):
+        assert np.array_equal(op(h), h)
+        assert np.array_equal(op(m), m)
+
+
+def test_seeded_runs_repeat_bit_for_bit_and_seeds_differ():
+    def final(seed):
+        eng = build(SMALL + [f"run.seed={seed}"])
+        eng.advance(800)
+        return eng.state()
+
+    a, b, c = final(3), final(3), final(4)
+    for key in a:
+        assert np.array_equal(a[key], b[key])
+    assert not np.array_equal(a["static"], c["static"])
+
+
+def test_scene_compiles_only_what_it_enables():
+    full = build(SMALL)
+    assert hasattr(full, "flight") and hasattr(full, "rest_slope")
+    bare = build(SMALL + ["rules.saltation=false", "rules.quenched_noise_deg=0"])
+    assert not hasattr(bare, "flight") and not hasattr(bare, "rest_slope")
+    assert not hasattr(bare, "wall")
+    assert hasattr(build(SMALL + ["boundary.kind=bci", "boundary.radius_cm=1"]), "wall")
