@@ -12,14 +12,20 @@ cell, so no result depends on the order cells are visited and no atomics touch t
 state (integer atomics only count the outflow and the injected mass):
 
 1. exchange: static ground steeper than its Phi0 releases mass into the rolling
-   layer; slow rolling mass settles where the bed is below Phi1, or where it is thin
-   (thinner than h_stop(slope)) and the bed below Phi0, up to the Phi0 capacity;
-2. motion: gravity along the surface gradient and Coulomb friction at tan(Phi1)
-   update the velocity (capped so that the run-out on the floor is delta_r); each
-   cell's rolling mass moves as a block displaced by v*dt, split over the cell and
-   its x, y and diagonal neighbours by area (corner transport upwind), with
-   stochastic rounding of the integer shares from a counter-based hash;
-3. gather: each cell sums what its neighbours sent it, with its momentum;
+   layer; slow rolling mass (slower than stop_speed) settles, up to the Phi0 capacity,
+   where its free surface h + m is below Phi1, or where it is thin (thinner than
+   h_stop(slope)) and the slope below Phi0, or (rules.rest_static) on any slope up to
+   Phi0 (static friction holds a layer that has come to rest); the steepest drop of
+   the free surface on the 16-neighbour stencil is kept for pass 2;
+2. motion: gravity along that steepest free-surface drop and Coulomb friction update
+   the speed (capped so that the run-out on the floor is delta_r); the friction is
+   tan(Phi1), or with rules.thin_friction Pouliquen's mu(m) = tan Phi1 + (tan Phi0 -
+   tan Phi1) c / (m + c), the inverse of h_stop; the moved fraction speed/VEL_ONE of
+   each cell's rolling mass is split over its 8 neighbours by weights max(0, slope_k +
+   inertia term), with stochastic rounding of the integer shares from a counter hash;
+3. gather: each cell sums what its neighbours sent it, each share carrying its
+   sender's velocity vector (momentum is advected, not re-aimed along the lattice
+   direction, which would cancel the sideways parts and brake every spreading flow);
 4. source: the funnel's quanta land on the jet's cells with the outward saltation
    velocity.
 
@@ -137,10 +143,10 @@ class Engine:
         # scratch of one step: exchanged heights, moved velocity, shares sent
         self.static2 = ti.field(ti.i32, n)
         self.mobile2 = ti.field(ti.i32, n)
-        self.speed2 = ti.field(ti.i32, n)
         self.vel2_x = ti.field(ti.i32, n)
         self.vel2_y = ti.field(ti.i32, n)
         self.send = ti.field(ti.i32, n + (8,))
+        self.surf = ti.field(ti.i64, n)      # steepest free-surface (h + m) drop, 16-neighbour stencil
         self.use_flight = p.saltation
         self.use_noise = p.quenched_noise
         self.use_wall = p.wall is not None
@@ -205,6 +211,7 @@ class Engine:
             mc = self.mobile[i, j]
             h_new = hc
             m_new = mc
+            surface = ti.i64(0)     # steepest drop of the free surface h + m
             if not self._is_wall(i, j):
                 rest = self._rest(i, j)
                 steepest = ti.i64(0)
@@ -215,12 +222,15 @@ class Engine:
                     ni, nj = i + di, j + dj
                     if not self._is_wall(ni, nj):
                         hn = 0
+                        mn = 0
                         if self._inside(ni, nj):
                             hn = self.static[ni, nj]
+                            mn = self.mobile[ni, nj]
                         drop = ti.i64(hc - hn)
                         inv = ti.static(INV_DIST[k])
                         slope = drop * inv
                         steepest = ti.max(steepest, slope)
+                        surface = ti.max(surface, ti.i64(hc + mc - hn - mn) * inv)
                         capacity = ti.min(capacity, rest // inv - drop)
                         if slope > rest:
                             release = ti.max(release, (slope - (rest - self.p.relax_drop)) // inv)
@@ -240,25 +250,32 @@ class Engine:
                     vy = ti.i64(self.vel_y[i, j])
                     slow = vx * vx + vy * vy <= ti.i64(self.p.stop_speed) * self.p.stop_speed
                     if slow and not flying:
-                        stop = steepest < self.p.stop_slope
+                        # a slow layer feels the slope of its own free surface, not of its bed:
+                        # a pond whose surface is below Phi1 settles even on a steep bed
+                        s_eff = surface
+                        stop = s_eff < self.p.stop_slope
+                        if ti.static(self.p.rest_static):
+                            # static friction: a layer come to rest stays put on any slope up to its Phi0
+                            if ti.min(s_eff, steepest) <= rest:
+                                stop = True
                         if ti.static(self.p.thin_layer):
                             # h_stop(s) = c (tan Phi0 - s) / (s - tan Phi1), cross-multiplied
-                            if not stop and steepest < rest:
-                                stop = ti.i64(mc) * (steepest - self.p.stop_slope) < \
-                                    ti.i64(self.p.h_stop_quanta) * (rest - steepest)
+                            if not stop and s_eff < rest:
+                                stop = ti.i64(mc) * (s_eff - self.p.stop_slope) < \
+                                    ti.i64(self.p.h_stop_quanta) * (rest - s_eff)
                         if stop:
                             dep = ti.min(ti.i64(mc), ti.max(capacity, ti.i64(0)))
                             h_new = hc + ti.cast(dep, ti.i32)
                             m_new = mc - ti.cast(dep, ti.i32)
             self.static2[i, j] = h_new
             self.mobile2[i, j] = m_new
+            self.surf[i, j] = surface   # the exchange keeps h + m, so pass 2 sees the same surface
 
         # 2. motion: speed from the slope along the flow, shares to the 8 neighbours
         for i, j in self.static:
             m = self.mobile2[i, j]
             vx_out = 0
             vy_out = 0
-            speed_out = 0
             for k in ti.static(range(8)):
                 self.send[i, j, k] = 0
             if m > 0 and not self._is_wall(i, j):
@@ -286,20 +303,27 @@ class Engine:
                         weight[k] = ti.max(w, ti.i64(0))
                         total += weight[k]
                 if total > 0:
-                    # gravity pulls along the steepest drop (isotropic on a plane, unlike the mean)
-                    along_slope = ti.i64(0)
-                    for k in ti.static(range(8)):
-                        along_slope = ti.max(along_slope, slope[k])
+                    # gravity pulls along the steepest drop of the free surface on the 16-neighbour
+                    # stencil (within 2.6 % of the true gradient at any azimuth; 8 neighbours: 7.6 %)
+                    along_slope = self.surf[i, j]
                     flying = False
                     if ti.static(self.use_flight):
                         flying = self.flight[i, j] > 0
                     speed += _sdiv(along_slope * self.p.gravity_gain, ti.i64(1) << 32)
                     if not flying:
-                        speed -= self.p.friction
+                        if ti.static(self.p.thin_friction):
+                            # Pouliquen's mu(h): tan Phi1 + (tan Phi0 - tan Phi1) c / (m + c), the
+                            # inverse of h_stop(s); a thin layer brakes on slopes below Phi0
+                            c = ti.i64(self.p.h_stop_quanta)
+                            rest_c = self._rest(i, j)
+                            mu = self.p.stop_slope + (rest_c - self.p.stop_slope) * c // (ti.i64(m) + c)
+                            speed -= _sdiv(mu * self.p.gravity_gain, ti.i64(1) << 32)
+                        else:
+                            speed -= self.p.friction
                     speed = ti.min(ti.max(speed, ti.i64(0)), ti.i64(self.p.vmax))
                     u = ti.i64(0)
                     if ti.static(self.p.random):
-                        u = _rand24(self.seed_key, step, i * self.p.ny + j) << 4
+                        u = _rand24(ti.u32(self.seed_key), step, i * self.p.ny + j) << 4
                     mm = ti.i64(m) * speed
                     cum = ti.i64(0)
                     sent_before = ti.i64(0)
@@ -317,7 +341,6 @@ class Engine:
                     if ti.static(self.open_edge):
                         if lost > 0:
                             self.step_out[None] += lost
-                    speed_out = ti.cast(speed, ti.i32)
                     # the layer keeps moving along its mean outflow direction
                     dir_x = ti.i64(0)
                     dir_y = ti.i64(0)
@@ -331,7 +354,6 @@ class Engine:
                         vy_out = ti.cast(_sdiv(dir_y * speed, norm), ti.i32)
                 if ti.static(self.use_flight):
                     self.flight2[i, j] = ti.max(self.flight[i, j] - 1, 0)
-            self.speed2[i, j] = speed_out
             self.vel2_x[i, j] = vx_out
             self.vel2_y[i, j] = vy_out
 
@@ -356,11 +378,11 @@ class Engine:
                     if self._inside(si, sj):
                         got = self.send[si, sj, k]
                         if got > 0:
-                            ex, ey = ti.static(UNIT8[k])
-                            along = ti.i64(got) * self.speed2[si, sj]
+                            # the sender's velocity travels with its mass: spreading a parcel
+                            # over 8 neighbours must not cancel its sideways momentum
                             mass += got
-                            mom_x += _sdiv(along * ex, ti.i64(VEL_ONE))
-                            mom_y += _sdiv(along * ey, ti.i64(VEL_ONE))
+                            mom_x += ti.i64(got) * self.vel2_x[si, sj]
+                            mom_y += ti.i64(got) * self.vel2_y[si, sj]
                             if ti.static(self.use_flight):
                                 fly += ti.i64(got) * self.flight2[si, sj]
                 vx_new = 0
