@@ -91,6 +91,7 @@ def _rand24(seed_key, step, cell):
 @ti.func
 def _isqrt(x):
     """Exact integer square root of a non-negative i64 (float estimate, then corrected)."""
+    x = ti.max(x, ti.i64(0))
     r = ti.cast(ti.sqrt(ti.cast(x, ti.f32)), ti.i64)
     while r * r > x:
         r -= 1
@@ -318,6 +319,10 @@ class Engine:
                         else:
                             speed -= self.p.friction
                     speed = ti.min(ti.max(speed, ti.i64(0)), ti.i64(self.p.vmax))
+                    if along_slope > self._rest(i, j) and speed < self.p.stop_speed:
+                        # no static friction holds a surface steeper than Phi0: the layer starts
+                        # to roll (gravity's excess there can be below one velocity unit per step)
+                        speed = ti.i64(self.p.stop_speed)
                     u = ti.i64(0)
                     if ti.static(self.p.random):
                         u = _rand24(ti.u32(self.seed_key), step, i * self.p.ny + j) << 4
@@ -347,8 +352,9 @@ class Engine:
                     dir_x = ti.i64(0)
                     dir_y = ti.i64(0)
                     for k in ti.static(range(8)):
-                        dir_x += (weight[k] >> 8) * ti.static(UNIT8[k][0])
-                        dir_y += (weight[k] >> 8) * ti.static(UNIT8[k][1])
+                        frac = weight[k] * VEL_ONE // total   # bounded, so the square below fits in i64
+                        dir_x += frac * ti.static(UNIT8[k][0])
+                        dir_y += frac * ti.static(UNIT8[k][1])
                     norm = _isqrt(dir_x * dir_x + dir_y * dir_y)
                     if norm > 0:
                         vx_out = ti.cast(_sdiv(dir_x * speed, norm), ti.i32)

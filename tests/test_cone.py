@@ -1,0 +1,28 @@
+"""Stage 1 in small: a cone poured from a point is round and its flank stands near Phi0."""
+
+import numpy as np
+
+from ca_river.observables import radius_by_azimuth_cm
+from conftest import build, steps_for
+
+
+def test_point_source_grows_a_round_cone_at_the_rest_angle():
+    eng = build(["lattice.size_cm=6", "source.flux_cm3_s=1.0", "rules.saltation=false", "run.seed=5"])
+    eng.advance(steps_for(eng, 24.0))
+    p = eng.p
+    st = eng.state()
+    h = st["static"] * p.q_cm
+    centre = ((p.nx - 1) / 2, (p.ny - 1) / 2)
+    radii = radius_by_azimuth_cm(h, p.dx_cm, centre, bins=36)
+    assert radii.mean() > 1.8   # a pile of about 20 cells radius
+    assert np.abs(radii / radii.mean() - 1).max() < 0.05
+    # flank: height against radius between 0.3 R and 0.8 R
+    ii, jj = np.indices(h.shape)
+    r = np.hypot(ii - centre[0], jj - centre[1]) * p.dx_cm
+    R = radii.mean()
+    band = (r > 0.3 * R) & (r < 0.8 * R)
+    slope = -np.polyfit(r[band], h[band], 1)[0]
+    flank_deg = np.degrees(np.arctan(slope))
+    assert abs(flank_deg - 36.5) < 1.5, flank_deg
+    # almost no mass in motion
+    assert st["mobile"].sum() < 0.02 * (st["static"].sum() + st["mobile"].sum())

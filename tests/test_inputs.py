@@ -1,0 +1,98 @@
+"""Bad input: one sentence naming the key, exit status 2, no traceback, nothing lost."""
+
+import json
+
+import pytest
+
+from ca_river.errors import SceneError
+from ca_river.scene import load_scene, parse_set, resolve_scene
+from conftest import run_cli
+
+
+BAD_SETS = [
+    (["material.stop_angle_deg=40"], "stop_angle_deg"),
+    (["source.flux_cm3_s=-0.1"], "source.flux_cm3_s"),
+    (["source.colour=1"], "source.colour"),
+    (["nonsense.key=1"], "nonsense"),
+    (["lattice.dx_cm=abc"], "lattice.dx_cm"),
+    (["run.seed=1.5"], "run.seed"),
+    (["rules.random=1"], "rules.random"),
+    (["material.rest_angle_deg=nan"], "material.rest_angle_deg"),
+    (["lattice.size_cm=inf"], "lattice.size_cm"),
+    (["boundary.kind=moon"], "boundary.kind"),
+    (["rules.preset=nothing_here"], "rules.preset"),
+    (["lattice.size_cm=4000", "lattice.dx_cm=0.01"], "lattice"),   # 400000^2 cells
+    (["noequals"], "KEY=VALUE"),
+]
+
+
+@pytest.mark.parametrize("sets,named", BAD_SETS)
+def test_bad_values_are_refused_with_one_sentence(sets, named):
+    with pytest.raises(SceneError) as err:
+        load_scene("bcii", sets)
+    msg = str(err.value)
+    assert named in msg and msg.endswith(".") and "\n" not in msg
+
+
+def test_equal_angles_are_the_no_hysteresis_limit_and_allowed():
+    scene = resolve_scene({"material": {"rest_angle_deg": 34.0, "stop_angle_deg": 34.0}})
+    assert scene["material"]["stop_angle_deg"] == 34.0
+
+
+def test_set_values_are_read_as_toml():
+    assert parse_set("rules.random=false") == ("rules.random", False)
+    assert parse_set("run.seed=7") == ("run.seed", 7)
+
+
+@pytest.mark.parametrize("text,named", [
+    ("[source\nflux_cm3_s = 1", "not valid TOML"),
+    ("[source]\nflux = 1\n", "source.flux"),
+    ("[source]\nflux_cm3_s = 'lots'\n", "source.flux_cm3_s"),
+    ("source = 3\n", "source"),
+])
+def test_malformed_scene_files_exit_2_and_keep_the_folder(tmp_path, text, named):
+    scene = tmp_path / "bad.toml"
+    scene.write_text(text)
+    out = tmp_path / "out"
+    out.mkdir()
+    keep = out / "keep.txt"
+    keep.write_text("precious")
+    res = run_cli("run", str(scene), "--out", str(out), "--quiet")
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr
+    lines = [ln for ln in res.stderr.splitlines() if ln.startswith("ca-river: error:")]
+    assert len(lines) == 1 and named in lines[0]
+    assert keep.read_text() == "precious" and sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+
+
+def test_cli_refuses_a_bad_set_and_a_missing_scene(tmp_path):
+    res = run_cli("run", "--set", "material.stop_angle_deg=37", "--out", str(tmp_path / "o"), "--quiet")
+    assert res.returncode == 2 and "Traceback" not in res.stderr and "stop angle" in res.stderr
+    res = run_cli("run", "no_such_scene", "--quiet")
+    assert res.returncode == 2 and "built-in scenes" in res.stderr
+
+
+def test_cli_run_writes_every_output_and_refuses_to_overwrite(tmp_path):
+    out = tmp_path / "run"
+    args = ["run", "--out", str(out), "--set", "run.duration_s=1", "--set", "lattice.size_cm=2",
+            "--set", "run.snapshot_every_s=0.5", "--gif", "--quiet"]
+    res = run_cli(*args)
+    assert res.returncode == 0, res.stderr
+    for name in ("scene.toml", "summary.json", "timeseries.csv", "pile.gif"):
+        assert (out / name).is_file(), name
+    assert len(list((out / "snapshots").glob("*.npz"))) == 3
+    assert len(list((out / "frames").glob("*.png"))) == 3
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("version", "arch", "threads", "seed", "steps", "sim_time_s", "wall_s"):
+        assert key in summary
+    assert summary["mass"]["residual_cm3"] == 0
+    assert summary["mass"]["injected_cm3"] == pytest.approx(0.5, rel=0.01)
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[:5] == ["time_s", "mass_cm3", "mobile_cm3", "radius_cm", "apex_height_cm"]
+    # the resolved scene is a valid scene that gives the same resolved scene
+    again, _ = load_scene(str(out / "scene.toml"))
+    assert again == load_scene("bcii", ["run.duration_s=1", "lattice.size_cm=2", "run.snapshot_every_s=0.5"])[0]
+    res = run_cli(*args)
+    assert res.returncode == 2 and "--force" in res.stderr
+    res = run_cli("render", str(out))
+    assert res.returncode == 0
