@@ -60,10 +60,14 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
                   log_level=ti.ERROR, random_seed=0)
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
-    if arch == "auto":
-        ti.init(arch=[ti.cuda, ti.vulkan, ti.cpu], **kwargs)
-    else:
-        ti.init(arch=archs[arch], **kwargs)
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):   # keep Taichi's start-up line out of results
+        if arch == "auto":
+            ti.init(arch=[ti.cuda, ti.vulkan, ti.cpu], **kwargs)
+        else:
+            ti.init(arch=archs[arch], **kwargs)
     used = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     if arch in ("vulkan", "cuda") and used != arch:
         raise RuntimeError(f"--arch {arch} was asked for but Taichi fell back to {used}")

@@ -13,7 +13,7 @@ Examples
 >>> resolve_scene({"source": {"flux_cm3_s": -1}})
 Traceback (most recent call last):
 ...
-ca_river.errors.SceneError: source.flux_cm3_s = -1 is out of range: it must be at least 0 (cm^3/s).
+ca_river.errors.SceneError: source.flux_cm3_s = -1 is out of range: it must be at least 0 and at most 100 (cm^3/s).
 """
 
 from __future__ import annotations
