@@ -96,3 +96,13 @@ def test_cli_run_writes_every_output_and_refuses_to_overwrite(tmp_path):
     assert res.returncode == 2 and "--force" in res.stderr
     res = run_cli("render", str(out))
     assert res.returncode == 0
+
+
+def test_readme_documents_every_scene_key():
+    from pathlib import Path
+
+    from ca_river.scene import describe_keys
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    missing = [name for name, *_ in describe_keys() if f"`{name}`" not in readme]
+    assert not missing
