@@ -28,7 +28,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--gif", action="store_true", help="render frames/*.png and pile.gif")
     run.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
     run.add_argument("--arch", choices=("cpu", "vulkan", "cuda", "auto"), default="cpu", help="Taichi backend (default: cpu)")
-    run.add_argument("--force", action="store_true", help="overwrite a complete run in --out")
+    run.add_argument("--force", action="store_true", help="overwrite a complete or unfinished run in --out")
+    run.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                     help="continue the unfinished run in DIR from its newest checkpoint")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
     sub.add_parser("scenes", help="list the built-in scenes")
@@ -75,12 +77,24 @@ def _dispatch(args) -> int:
         return 0
     if args.threads is not None and args.threads < 1:
         raise SceneError(f"--threads must be at least 1, not {args.threads}.")
-    scene, name = load_scene(args.scene, args.sets)
-    out = args.out or Path("runs") / name
-    from .runner import run_scene
+    from .runner import RunInterrupted, resume_run, run_scene
 
-    summary = run_scene(scene, out, arch=args.arch, threads=args.threads, gif=args.gif,
-                        force=args.force, progress=not args.quiet)
+    try:
+        if args.resume is not None:
+            if args.sets or args.out:
+                raise SceneError("--resume continues a run as it was: it takes no --set or --out.")
+            out = args.resume
+            summary = resume_run(out, arch=args.arch, threads=args.threads, gif=args.gif, progress=not args.quiet)
+        else:
+            scene, name = load_scene(args.scene, args.sets)
+            out = args.out or Path("runs") / name
+            summary = run_scene(scene, out, arch=args.arch, threads=args.threads, gif=args.gif,
+                                force=args.force, progress=not args.quiet)
+    except RunInterrupted as stop:
+        print(f"ca-river: interrupted; checkpoint written, continue with: ca-river run --resume {out}", file=sys.stderr)
+        return stop.exit_status
+    except OSError as exc:
+        raise SceneError(f"writing to {out} failed: {exc.strerror or exc}; the last checkpoint is intact.") from None
     mass = summary["mass"]
     print(f"{out}: {summary['steps']} steps, {summary['sim_time_s']:.1f} s simulated in {summary['wall_s']:.1f} s on {summary['arch']}; "
           f"radius {summary['final']['radius_cm']:.2f} cm; mass injected {mass['injected_cm3']:.3f} cm^3, "

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -12,7 +15,7 @@ import numpy as np
 
 from . import __version__
 from .errors import SceneError
-from .io import atomic_write_text, write_csv, write_json, write_npz
+from .io import atomic_write_text, read_npz, write_csv, write_json, write_npz
 from .observables import apex_height_cm, footprint_radius_cm
 from .params import make_params
 from .scene import dumps_scene
@@ -21,19 +24,26 @@ TIMESERIES_COLUMNS = ["time_s", "mass_cm3", "mobile_cm3", "radius_cm", "apex_hei
                       "injected_cm3", "outflow_cm3"]
 
 
-def check_out_dir(out: Path, force: bool) -> None:
-    """Refuse an output folder that cannot be written or already holds a complete run."""
+def check_out_dir(out: Path, force: bool = False, resume: bool = False) -> None:
+    """Refuse an output folder that cannot be written or already holds a run.
+
+    A complete run is overwritten only with ``force``; an unfinished one (it has a
+    checkpoint) is continued with ``resume`` or restarted with ``force``.
+    """
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SceneError(f"--out {out} exists and is not a folder.")
-    summary = out / "summary.json"
-    if summary.exists() and not force:
-        try:
-            status = json.loads(summary.read_text()).get("status")
-        except (OSError, ValueError):
-            status = None
+    status = read_status(out)
+    if resume:
+        if not (out / CHECKPOINT).is_file():
+            raise SceneError(f"--resume {out}: there is no {CHECKPOINT} to continue from.")
+        if status == "complete":
+            raise SceneError(f"--resume {out}: that run is already complete.")
+    elif not force:
         if status == "complete":
             raise SceneError(f"--out {out} already holds a complete run; pass --force to overwrite it.")
+        if (out / CHECKPOINT).is_file():
+            raise SceneError(f"--out {out} holds an unfinished run; pass --resume to continue it or --force to start over.")
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write-test"
@@ -41,6 +51,25 @@ def check_out_dir(out: Path, force: bool) -> None:
         probe.unlink()
     except OSError as exc:
         raise SceneError(f"--out {out} cannot be written: {exc.strerror or exc}.") from None
+
+
+def read_status(out: Path) -> str | None:
+    """The ``status`` of ``out/summary.json``, or None when there is no readable one."""
+    try:
+        return json.loads((Path(out) / "summary.json").read_text()).get("status")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def check_disk_space(out: Path, need_bytes: int) -> None:
+    """Refuse, before the run starts, a folder whose disk cannot hold the run's outputs."""
+    try:
+        free = shutil.disk_usage(out).free
+    except OSError:
+        return
+    if need_bytes > free:
+        raise SceneError(f"--out {out}: the run needs about {need_bytes / 2**20:.0f} MiB but its disk has "
+                         f"{free / 2**20:.0f} MiB free.")
 
 
 class Progress:
@@ -75,9 +104,45 @@ class Progress:
                 self.stream.flush()
 
 
+CHECKPOINT = "checkpoint.npz"
+#: Exit status for each signal that stops a run at a step boundary.
+SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+class RunInterrupted(Exception):
+    """A run stopped by a signal after writing its checkpoint; ``exit_status`` is 130 or 143."""
+
+    def __init__(self, exit_status: int):
+        super().__init__(f"interrupted (exit {exit_status})")
+        self.exit_status = exit_status
+
+
+class _StopFlag:
+    """Turns SIGINT / SIGTERM into a flag the step loop checks at step boundaries."""
+
+    def __init__(self):
+        self.signum = None
+        self._old = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in SIGNAL_EXIT:
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.signum = signum
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
 def run_scene(scene: dict, out: Path, *, arch: str = "cpu", threads: int | None = None,
               gif: bool = False, force: bool = False, progress: bool = True) -> dict:
     """Run a resolved scene and write its outputs into ``out``; return the summary.
+
+    Raises :class:`RunInterrupted` after a checkpoint when SIGINT or SIGTERM arrives.
 
     Examples
     --------
@@ -88,82 +153,149 @@ def run_scene(scene: dict, out: Path, *, arch: str = "cpu", threads: int | None 
     >>> summary["status"], summary["mass"]["residual_cm3"]
     ('complete', 0.0)
     """
-    from .engine import Engine, init_taichi
+    out = Path(out)
+    check_out_dir(out, force=force)
+    for stale in (CHECKPOINT, "summary.json", "timeseries.csv"):
+        (out / stale).unlink(missing_ok=True)
+    return _Run(scene, out, arch, threads, gif, progress).execute()
+
+
+def resume_run(out: Path, *, arch: str = "cpu", threads: int | None = None, gif: bool = False,
+               progress: bool = True) -> dict:
+    """Continue the run in ``out`` from its checkpoint; the result is bit-identical to an uninterrupted run."""
+    from .scene import load_scene
 
     out = Path(out)
-    check_out_dir(out, force)
-    params = make_params(scene)
-    atomic_write_text(out / "scene.toml", dumps_scene(scene))
-    wall0 = time.perf_counter()
-    arch_used = init_taichi(arch, threads)
-    engine = Engine(params)
+    check_out_dir(out, resume=True)
+    scene, _ = load_scene(str(out / "scene.toml"))
+    run = _Run(scene, out, arch, threads, gif, progress)
+    run.restore(read_npz(out / CHECKPOINT))
+    return run.execute()
 
-    run = scene["run"]
-    dt = params.dt_s
-    total_steps = int(math.ceil(run["duration_s"] / dt - 1e-9))
-    sample_steps = max(1, int(round(run["sample_every_s"] / dt)))
-    snap_steps = max(1, int(round(run["snapshot_every_s"] / dt)))
-    rows: list[dict] = []
-    snaps_dir = out / "snapshots"
-    bar = Progress(total_steps * dt, enabled=progress)
 
-    def record(step: int) -> None:
-        st = engine.state()
-        static_cm = st["static"] * params.q_cm
-        mobile_q = int(st["mobile"].sum(dtype=np.int64))
-        on_q = int(st["static"].sum(dtype=np.int64)) + mobile_q
-        injected, outflow = engine.counters()
-        if step % sample_steps == 0 or step == total_steps:
-            rows.append({
-                "time_s": step * dt,
-                "mass_cm3": params.quanta_to_cm3(on_q),
-                "mobile_cm3": params.quanta_to_cm3(mobile_q),
-                "radius_cm": footprint_radius_cm(static_cm, params.dx_cm),
+class _Run:
+    """The step loop of one run, its outputs, and its checkpoints."""
+
+    def __init__(self, scene, out, arch, threads, gif, progress):
+        from .engine import Engine, init_taichi
+
+        self.scene, self.out, self.threads, self.gif = scene, out, threads, gif
+        self.params = params = make_params(scene)
+        run = scene["run"]
+        dt = params.dt_s
+        self.total_steps = int(math.ceil(run["duration_s"] / dt - 1e-9))
+        self.sample_steps = max(1, int(round(run["sample_every_s"] / dt)))
+        self.snap_steps = max(1, int(round(run["snapshot_every_s"] / dt)))
+        self.ckpt_steps = max(1, int(round(run["checkpoint_every_s"] / dt)))
+        snaps = self.total_steps // self.snap_steps + 2
+        cells = params.nx * params.ny
+        check_disk_space(out, snaps * cells * 8 + 3 * cells * 20 + (2 << 20))
+        self.scene_text = dumps_scene(scene)
+        atomic_write_text(out / "scene.toml", self.scene_text)
+        self.wall0 = time.perf_counter()
+        self.wall_before = 0.0
+        self.arch_used = init_taichi(arch, threads)
+        self.engine = Engine(params)
+        self.rows: list[dict] = []
+        self.step = 0
+        self.progress = Progress(self.total_steps * dt, enabled=progress)
+
+    # -- checkpoints --------------------------------------------------------------
+    def checkpoint(self) -> None:
+        state = self.engine.state()
+        injected, outflow = self.engine.counters()
+        table = np.array([[row[c] for c in TIMESERIES_COLUMNS] for row in self.rows], dtype=np.float64)
+        write_csv(self.out / "timeseries.csv", TIMESERIES_COLUMNS, self.rows)
+        write_npz(self.out / CHECKPOINT, step=np.int64(self.step), injected=np.int64(injected),
+                  outflow=np.int64(outflow), rows=table.reshape(-1, len(TIMESERIES_COLUMNS)),
+                  scene_toml=np.array(self.scene_text),
+                  wall_s=np.float64(self.wall_before + time.perf_counter() - self.wall0),
+                  **{f"state_{k}": v for k, v in state.items()})
+
+    def restore(self, ckpt: dict) -> None:
+        if str(ckpt["scene_toml"]) != self.scene_text:
+            raise SceneError(f"--resume {self.out}: scene.toml no longer matches the checkpoint.")
+        self.engine.load_state({k[6:]: v for k, v in ckpt.items() if k.startswith("state_")})
+        self.engine.set_counters(int(ckpt["injected"]), int(ckpt["outflow"]))
+        self.step = int(ckpt["step"])
+        self.engine.step_count = self.step
+        self.rows = [dict(zip(TIMESERIES_COLUMNS, map(float, r))) for r in ckpt["rows"]]
+        self.wall_before = float(ckpt["wall_s"])
+
+    # -- samples --------------------------------------------------------------------
+    def record(self) -> None:
+        p, step, st = self.params, self.step, self.engine.state()
+        static_cm = st["static"] * p.q_cm
+        if step % self.sample_steps == 0 or step == self.total_steps:
+            mobile_q = int(st["mobile"].sum(dtype=np.int64))
+            on_q = int(st["static"].sum(dtype=np.int64)) + mobile_q
+            injected, outflow = self.engine.counters()
+            self.rows.append({
+                "time_s": step * p.dt_s,
+                "mass_cm3": p.quanta_to_cm3(on_q),
+                "mobile_cm3": p.quanta_to_cm3(mobile_q),
+                "radius_cm": footprint_radius_cm(static_cm, p.dx_cm),
                 "apex_height_cm": apex_height_cm(static_cm),
-                "injected_cm3": params.quanta_to_cm3(injected),
-                "outflow_cm3": params.quanta_to_cm3(outflow),
+                "injected_cm3": p.quanta_to_cm3(injected),
+                "outflow_cm3": p.quanta_to_cm3(outflow),
             })
-        if step % snap_steps == 0 or step == total_steps:
-            write_npz(snaps_dir / f"snap_{step:09d}.npz", static_cm=static_cm.astype(np.float32),
-                      mobile_cm=(st["mobile"] * params.q_cm).astype(np.float32),
-                      time_s=np.float64(step * dt), dx_cm=np.float64(params.dx_cm))
+        if step % self.snap_steps == 0 or step == self.total_steps:
+            write_npz(self.out / "snapshots" / f"snap_{step:09d}.npz", static_cm=static_cm.astype(np.float32),
+                      mobile_cm=(st["mobile"] * p.q_cm).astype(np.float32),
+                      time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm))
 
-    record(0)
-    step = 0
-    while step < total_steps:
-        nxt = min(total_steps, (step // sample_steps + 1) * sample_steps, (step // snap_steps + 1) * snap_steps)
-        engine.advance(nxt - step)
-        step = nxt
-        record(step)
-        bar.update(step * dt)
-    write_csv(out / "timeseries.csv", TIMESERIES_COLUMNS, rows)
+    # -- the loop ---------------------------------------------------------------------
+    def execute(self) -> dict:
+        if self.step == 0:
+            self.record()
+            self.checkpoint()
+        with _StopFlag() as stop:
+            while self.step < self.total_steps:
+                nxt = min(self.total_steps, *((self.step // n + 1) * n for n in
+                                              (self.sample_steps, self.snap_steps, self.ckpt_steps)))
+                self.engine.advance(nxt - self.step)
+                self.step = nxt
+                self.record()
+                if self.step % self.ckpt_steps == 0 and self.step < self.total_steps:
+                    self.checkpoint()
+                self.progress.update(self.step * self.params.dt_s)
+                if stop.signum is not None:
+                    self.checkpoint()
+                    write_json(self.out / "summary.json", self.summary("interrupted"))
+                    raise RunInterrupted(SIGNAL_EXIT[stop.signum])
+        write_csv(self.out / "timeseries.csv", TIMESERIES_COLUMNS, self.rows)
+        summary = self.summary("complete")
+        if self.gif:
+            from .render import render_run
 
-    balance = engine.mass_balance()
-    summary = {
-        "version": __version__,
-        "status": "complete",
-        "arch": "cpu" if arch_used in ("x64", "arm64") else arch_used,
-        "arch_detail": arch_used,
-        "threads": threads or 0,
-        "seed": run["seed"],
-        "steps": total_steps,
-        "sim_time_s": total_steps * dt,
-        "wall_s": time.perf_counter() - wall0,
-        "dt_s": dt,
-        "dx_cm": params.dx_cm,
-        "lattice_cells": [params.nx, params.ny],
-        "height_quantum_cm": params.q_cm,
-        "mass": {
-            "injected_cm3": params.quanta_to_cm3(balance["injected"]),
-            "on_lattice_cm3": params.quanta_to_cm3(balance["on_lattice"]),
-            "outflow_cm3": params.quanta_to_cm3(balance["outflow"]),
-            "residual_cm3": params.quanta_to_cm3(balance["residual"]),
-            "quanta": balance,
-        },
-        "final": {k: rows[-1][k] for k in ("radius_cm", "apex_height_cm", "mobile_cm3")},
-    }
-    if gif:
-        from .render import render_run
-        summary["gif"] = str(render_run(out))
-    write_json(out / "summary.json", summary)
-    return summary
+            summary["gif"] = str(render_run(self.out))
+        write_json(self.out / "summary.json", summary)
+        (self.out / CHECKPOINT).unlink(missing_ok=True)
+        return summary
+
+    def summary(self, status: str) -> dict:
+        p, balance = self.params, self.engine.mass_balance()
+        last = self.rows[-1]
+        return {
+            "version": __version__,
+            "status": status,
+            "arch": "cpu" if self.arch_used in ("x64", "arm64") else self.arch_used,
+            "arch_detail": self.arch_used,
+            "threads": self.threads or 0,
+            "seed": self.scene["run"]["seed"],
+            "steps": self.step,
+            "sim_time_s": self.step * p.dt_s,
+            "wall_s": self.wall_before + time.perf_counter() - self.wall0,
+            "dt_s": p.dt_s,
+            "dx_cm": p.dx_cm,
+            "lattice_cells": [p.nx, p.ny],
+            "height_quantum_cm": p.q_cm,
+            "mass": {
+                "injected_cm3": p.quanta_to_cm3(balance["injected"]),
+                "on_lattice_cm3": p.quanta_to_cm3(balance["on_lattice"]),
+                "outflow_cm3": p.quanta_to_cm3(balance["outflow"]),
+                "residual_cm3": p.quanta_to_cm3(balance["residual"]),
+                "quanta": balance,
+            },
+            "final": {k: last[k] for k in ("radius_cm", "apex_height_cm", "mobile_cm3")},
+        }

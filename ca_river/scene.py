@@ -51,6 +51,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "seed": Key(1, int, "-", "seed of every random number of the run", 0, 2**31 - 1),
         "sample_every_s": Key(0.5, float, "s", "interval between rows of timeseries.csv", 0.0, 1e6, lo_open=True),
         "snapshot_every_s": Key(5.0, float, "s", "interval between snapshots (and GIF frames)", 0.0, 1e7, lo_open=True),
+        "checkpoint_every_s": Key(30.0, float, "s", "simulated time between checkpoints (the state to resume from)", 0.0, 1e7, lo_open=True),
     },
     "lattice": {
         "dx_cm": Key(0.1, float, "cm", "cell size (a numerical setting, not physics)", 0.005, 5.0),
