@@ -131,9 +131,9 @@ def check_value(name: str, value: Any) -> Any:
     """
     section, _, key_name = name.partition(".")
     if section not in SCHEMA:
-        raise SceneError(f"unknown scene section '{section}' (in '{name}'); known sections: {', '.join(SCHEMA)}.")
+        raise SceneError(f"unknown scene section {section!r} (in {name!r}); known sections: {', '.join(SCHEMA)}.")
     if key_name not in SCHEMA[section]:
-        raise SceneError(f"unknown scene key '{name}'; keys of [{section}]: {', '.join(SCHEMA[section])}.")
+        raise SceneError(f"unknown scene key {name!r}; keys of [{section}]: {', '.join(SCHEMA[section])}.")
     key = SCHEMA[section][key_name]
     unit = f" ({key.unit})" if key.unit != "-" else ""
     if key.kind is bool:
@@ -169,9 +169,9 @@ def _flatten(doc: dict, where: str) -> dict[str, Any]:
     flat = {}
     for section, body in doc.items():
         if section not in SCHEMA:
-            raise SceneError(f"unknown scene section '{section}' in {where}; known sections: {', '.join(SCHEMA)}.")
+            raise SceneError(f"unknown scene section {section!r} in {where}; known sections: {', '.join(SCHEMA)}.")
         if not isinstance(body, dict):
-            raise SceneError(f"'{section}' in {where} must be a [{section}] table of keys, not a single value.")
+            raise SceneError(f"{section!r} in {where} must be a [{section}] table of keys, not a single value.")
         for key_name, value in body.items():
             flat[f"{section}.{key_name}"] = value
     return flat
