@@ -36,6 +36,11 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("scenes", help="list the built-in scenes")
     sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
     sub.add_parser("presets", help="list the rule presets in rules/")
+    bench = sub.add_parser("bench", help="cell-updates per second against the numpy reference and the memory bandwidth")
+    bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the table as JSON rows")
+    bench.add_argument("--arch", choices=("cpu", "vulkan", "cuda", "auto"), default="cpu")
+    bench.add_argument("--threads", type=int, default=None)
+    bench.add_argument("--sizes", default="256,1024,4096,8192", help="lattice sides, comma-separated")
     render = sub.add_parser("render", help="redraw frames and pile.gif of a run from its snapshots")
     render.add_argument("run_dir", type=Path)
     return ap
@@ -70,6 +75,16 @@ def _dispatch(args) -> int:
         for name, default, unit, meaning in describe_keys():
             print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
         return 0
+    if args.command == "bench":
+        from .bench import main_bench
+
+        try:
+            sizes = tuple(int(x) for x in args.sizes.split(","))
+        except ValueError:
+            raise SceneError(f"--sizes must be comma-separated whole numbers, not {args.sizes!r}.") from None
+        if any(n < 16 or n > 16384 for n in sizes):
+            raise SceneError("--sizes must lie between 16 and 16384 cells a side.")
+        return main_bench(args.json, args.arch, args.threads, sizes)
     if args.command == "render":
         from .render import render_run
 

@@ -17,11 +17,15 @@ from . import __version__
 from .errors import SceneError
 from .io import atomic_write_text, read_npz, write_csv, write_json, write_npz
 from .observables import apex_height_cm, footprint_radius_cm
+from . import river
 from .params import make_params
+from .river import RiverTracker
 from .scene import dumps_scene
 
 TIMESERIES_COLUMNS = ["time_s", "mass_cm3", "mobile_cm3", "radius_cm", "apex_height_cm",
                       "injected_cm3", "outflow_cm3"]
+RIVER_COLUMNS = ["river_azimuth_deg", "omega_rad_s", "river_share", "foot_radius_at_river_cm",
+                 "helicoid_jump_cm", "helicoid_jump_azimuth_deg"]
 
 
 def check_out_dir(out: Path, force: bool = False, resume: bool = False) -> None:
@@ -198,17 +202,23 @@ class _Run:
         self.engine = Engine(params)
         self.rows: list[dict] = []
         self.step = 0
+        self.observe_river = scene["observe"]["river"]
+        self.columns = TIMESERIES_COLUMNS + (RIVER_COLUMNS if self.observe_river else [])
+        self.centre = ((params.nx - 1) / 2 + scene["source"]["x_cm"] / params.dx_cm,
+                       (params.ny - 1) / 2 + scene["source"]["y_cm"] / params.dx_cm)
+        self.tracker = RiverTracker(window_s=scene["observe"]["river_window_s"]) if self.observe_river else None
         self.progress = Progress(self.total_steps * dt, enabled=progress)
 
     # -- checkpoints --------------------------------------------------------------
     def checkpoint(self) -> None:
         state = self.engine.state()
         injected, outflow = self.engine.counters()
-        table = np.array([[row[c] for c in TIMESERIES_COLUMNS] for row in self.rows], dtype=np.float64)
-        write_csv(self.out / "timeseries.csv", TIMESERIES_COLUMNS, self.rows)
+        table = np.array([[row[c] for c in self.columns] for row in self.rows], dtype=np.float64)
+        write_csv(self.out / "timeseries.csv", self.columns, self.rows)
+        tracker = json.dumps(self.tracker.state()) if self.tracker else ""
         write_npz(self.out / CHECKPOINT, step=np.int64(self.step), injected=np.int64(injected),
-                  outflow=np.int64(outflow), rows=table.reshape(-1, len(TIMESERIES_COLUMNS)),
-                  scene_toml=np.array(self.scene_text),
+                  outflow=np.int64(outflow), rows=table.reshape(-1, len(self.columns)),
+                  scene_toml=np.array(self.scene_text), tracker=np.array(tracker),
                   wall_s=np.float64(self.wall_before + time.perf_counter() - self.wall0),
                   **{f"state_{k}": v for k, v in state.items()})
 
@@ -219,7 +229,9 @@ class _Run:
         self.engine.set_counters(int(ckpt["injected"]), int(ckpt["outflow"]))
         self.step = int(ckpt["step"])
         self.engine.step_count = self.step
-        self.rows = [dict(zip(TIMESERIES_COLUMNS, map(float, r))) for r in ckpt["rows"]]
+        self.rows = [dict(zip(self.columns, map(float, r))) for r in ckpt["rows"]]
+        if self.tracker:
+            self.tracker = RiverTracker.from_state(json.loads(str(ckpt["tracker"])))
         self.wall_before = float(ckpt["wall_s"])
 
     # -- samples --------------------------------------------------------------------
@@ -239,10 +251,29 @@ class _Run:
                 "injected_cm3": p.quanta_to_cm3(injected),
                 "outflow_cm3": p.quanta_to_cm3(outflow),
             })
+            if self.observe_river:
+                self.rows[-1].update(self.river_row(static_cm, st["mobile"] * p.q_cm, step * p.dt_s))
         if step % self.snap_steps == 0 or step == self.total_steps:
             write_npz(self.out / "snapshots" / f"snap_{step:09d}.npz", static_cm=static_cm.astype(np.float32),
                       mobile_cm=(st["mobile"] * p.q_cm).astype(np.float32),
                       time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm))
+
+    def river_row(self, static_cm, mobile_cm, time_s) -> dict:
+        """The river's observables of one sample (NaN where nothing flows to the foot)."""
+        dx, nan = self.params.dx_cm, float("nan")
+        profile = river.foot_flux_by_azimuth(mobile_cm, static_cm, dx, self.centre)
+        azimuth = river.river_azimuth_deg(profile)
+        unwrapped = self.tracker.update(time_s, azimuth)
+        radii = river.footprint_radius_by_azimuth(static_cm, dx, self.centre)
+        jump = river.helicoid_jump(radii)
+        at_river = nan
+        if azimuth is not None:
+            at_river = float(radii[int(azimuth % 360.0 / 360.0 * len(radii)) % len(radii)])
+        return {"river_azimuth_deg": nan if unwrapped is None else float(unwrapped),
+                "omega_rad_s": float(self.tracker.omega_rad_s),
+                "river_share": float(river.river_share(profile, azimuth)),
+                "foot_radius_at_river_cm": at_river,
+                "helicoid_jump_cm": float(jump.size_cm), "helicoid_jump_azimuth_deg": float(jump.azimuth_deg)}
 
     # -- the loop ---------------------------------------------------------------------
     def execute(self) -> dict:
@@ -263,7 +294,7 @@ class _Run:
                     self.checkpoint()
                     write_json(self.out / "summary.json", self.summary("interrupted"))
                     raise RunInterrupted(SIGNAL_EXIT[stop.signum])
-        write_csv(self.out / "timeseries.csv", TIMESERIES_COLUMNS, self.rows)
+        write_csv(self.out / "timeseries.csv", self.columns, self.rows)
         summary = self.summary("complete")
         if self.gif:
             from .render import render_run
@@ -298,4 +329,6 @@ class _Run:
                 "quanta": balance,
             },
             "final": {k: last[k] for k in ("radius_cm", "apex_height_cm", "mobile_cm3")},
+            **({"river": {"revolutions": self.tracker.revolutions, "direction": self.tracker.direction,
+                          "flowing_samples": self.tracker.n_flowing}} if self.tracker else {}),
         }

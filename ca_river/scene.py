@@ -90,6 +90,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "quenched_noise_deg": Key(0.5, float, "deg", "half-width of the cell-to-cell scatter of Phi0", 0.0, 5.0),
         "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),
     },
+    "observe": {
+        "river": Key(True, bool, "-", "write the river's azimuth, omega, share and the foot's helicoid step to timeseries.csv"),
+        "river_window_s": Key(20.0, float, "s", "trailing window of the least-squares fit that gives omega_rad_s", 0.0, 1e7, lo_open=True),
+    },
     "numerics": {
         "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
         "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell", 8, 65536),
