@@ -34,7 +34,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
     sub.add_parser("scenes", help="list the built-in scenes")
-    sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
+    keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
+    keys.add_argument("--markdown", action="store_true", help="as the Markdown table the README carries")
     sub.add_parser("presets", help="list the rule presets in rules/")
     bench = sub.add_parser("bench", help="cell-updates per second against the numpy reference and the memory bandwidth")
     bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the table as JSON rows")
@@ -72,8 +73,13 @@ def _dispatch(args) -> int:
             print(f"{name:16s} {_description('rules', name)}")
         return 0
     if args.command == "keys":
+        if args.markdown:
+            print("| key | default | unit | meaning |\n| --- | --- | --- | --- |")
         for name, default, unit, meaning in describe_keys():
-            print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
+            if args.markdown:
+                print(f"| `{name}` | {default} | {unit} | {meaning} |")
+            else:
+                print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
         return 0
     if args.command == "bench":
         from .bench import main_bench

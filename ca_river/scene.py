@@ -111,9 +111,9 @@ def describe_keys() -> list[tuple[str, Any, str, str]]:
 
     Examples
     --------
-    >>> rows = describe_keys()
-    >>> ("source.flux_cm3_s", 0.5, "cm^3/s") == rows[6][:3]
-    True
+    >>> rows = {name: (default, unit) for name, default, unit, _ in describe_keys()}
+    >>> rows["source.flux_cm3_s"]
+    (0.5, 'cm^3/s')
     """
     return [(f"{s}.{k}", key.default, key.unit, key.meaning) for s, keys in SCHEMA.items() for k, key in keys.items()]
 
