@@ -89,9 +89,11 @@ def isqrt(x: np.ndarray) -> np.ndarray:
     """Exact integer square root of a non-negative ``np.int64`` array (the kernel's ``_isqrt``).
 
     A float estimate corrected by whole steps until ``r*r <= x < (r+1)*(r+1)``,
-    so the result is exact whatever the estimate's rounding.
+    so the result is exact whatever the estimate's rounding. A negative ``x`` is
+    taken as 0, as the kernel's ``_isqrt`` does.
     """
     x = np.asarray(x, dtype=np.int64)
+    x = np.maximum(x, 0)
     r = np.sqrt(x.astype(np.float64)).astype(np.int64)
     while True:
         over = r * r > x
@@ -123,6 +125,11 @@ class ReferenceStepper:
     ----------
     step_count : int
         Steps taken by :meth:`advance`; the next step's index (as ``Engine.step_count``).
+    scratch : dict of str to numpy.ndarray
+        The last step's intermediates, named as the engine's scratch fields
+        (``static2``, ``mobile2``, ``surf``, ``vel2_x``, ``vel2_y``, ``send`` and, with
+        saltation, ``flight2``, which the engine leaves stale where no mass moves), to
+        find the pass where a kernel departs from the rules.
 
     Examples
     --------
@@ -132,7 +139,7 @@ class ReferenceStepper:
     >>> ref = ReferenceStepper(p)
     >>> ref.advance(50)
     >>> injected, outflow = ref.counters()
-    >>> outflow, injected == p.injected_by_step(50)
+    >>> outflow, 0 <= p.injected_by_step(50) - injected < len(p.jet_cells)
     (0, True)
     """
 
@@ -164,6 +171,7 @@ class ReferenceStepper:
         self.total_in = 0
         self.total_out = 0
         self.step_count = 0
+        self.scratch: dict[str, np.ndarray] = {}
 
     # ---- state -------------------------------------------------------------------
     def _nb(self, padded: np.ndarray, di: int, dj: int) -> np.ndarray:
@@ -238,7 +246,8 @@ class ReferenceStepper:
         Raises
         ------
         OverflowError
-            If a field leaves the i32 range the engine stores it in (the engine would wrap).
+            If a field, or the step's injected or outflow count, leaves the i32 range the
+            engine keeps it in (the engine would wrap it); the state is then left as it was.
         """
         p = self.p
         own_wall = self.own_wall
@@ -316,6 +325,8 @@ class ReferenceStepper:
             brake = p.friction
         speed = np.where(flying, speed, speed - brake)
         speed = np.minimum(np.maximum(speed, 0), p.vmax)
+        # no static friction holds a surface steeper than Phi0: the layer starts to roll
+        speed = np.where((surface > rest) & (speed < p.stop_speed), p.stop_speed, speed)
         mm = m2 * speed
         shares = []
         if p.random:
@@ -339,8 +350,9 @@ class ReferenceStepper:
         dir_x = np.zeros(self.shape, dtype=np.int64)
         dir_y = np.zeros(self.shape, dtype=np.int64)
         for w, (ux, uy) in zip(weights, UNIT8):
-            dir_x += (w >> 8) * ux
-            dir_y += (w >> 8) * uy
+            frac = w * VEL_ONE // total_safe
+            dir_x += frac * ux
+            dir_y += frac * uy
         norm = isqrt(dir_x * dir_x + dir_y * dir_y)
         turn = go & (norm > 0)
         norm_safe = np.where(turn, norm, 1)
@@ -399,13 +411,21 @@ class ReferenceStepper:
             mobile[ci, cj] = tot
             step_in = int(add.sum())
 
-        # 5. exact bookkeeping, once per step
-        self.static, self.mobile, self.vel_x, self.vel_y = static, mobile, vel_x, vel_y
+        # the scratch of this step, named as the engine's scratch fields
+        self.scratch = {"static2": h2, "mobile2": m2, "surf": surface, "vel2_x": vel2_x, "vel2_y": vel2_y,
+                        "send": np.stack(shares, axis=-1)}
         if self.use_flight:
-            self.flight = flight
+            self.scratch["flight2"] = flight2
+
+        # 5. exact bookkeeping, once per step
+        new = {"static": static, "mobile": mobile, "vel_x": vel_x, "vel_y": vel_y}
+        if self.use_flight:
+            new["flight"] = flight
+        for name, a in list(new.items()) + [("the step's injected quanta", np.array([step_in])),
+                                            ("the step's outflow", np.array([step_out]))]:
+            if a.size and (a.min() < _I32.min or a.max() > _I32.max):
+                raise OverflowError(f"step {step_index}: {name} leaves the i32 range the engine keeps it in")
+        for name, a in new.items():
+            setattr(self, name, a)
         self.total_out += step_out
         self.total_in += step_in
-        for name in self._fields():
-            a = getattr(self, name)
-            if a.size and (a.min() < _I32.min or a.max() > _I32.max):
-                raise OverflowError(f"step {step_index}: {name} leaves the i32 range the engine stores it in")

@@ -1,0 +1,133 @@
+"""The numpy reference steps bit for bit as the Taichi kernel does, in every rule configuration.
+
+Each test copies an engine's state and counters into a :class:`ReferenceStepper`, then
+steps both one step at a time and asserts that every field and both counters agree
+after every step. On a mismatch the message names the first pass whose scratch differs.
+"""
+
+import numpy as np
+import pytest
+
+from ca_river.engine import seed_key as engine_seed_key
+from ca_river.reference import ReferenceStepper, isqrt, seed_key
+from conftest import build
+
+BASE = ["lattice.size_cm=2.4", "source.flux_cm3_s=0.8"]
+
+SCENES = {
+    "bcii_default": ["lattice.size_cm=3", "source.flux_cm3_s=1.0"],
+    "bcii_floor_rounding": BASE + ["rules.random=false"],
+    "box": BASE + ["boundary.kind=box"],
+    "bci": BASE + ["boundary.kind=bci", "boundary.radius_cm=1"],
+    "no_directional": BASE + ["rules.directional=false"],
+    "coulomb_no_rest_static": BASE + ["rules.thin_friction=false", "rules.rest_static=false"],
+    "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
+}
+
+#: The engine's scratch fields, in the order the passes write them.
+_PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),
+           ("vel2_x", "2 motion"), ("vel2_y", "2 motion"), ("send", "2 motion")]
+
+
+def _attach(eng):
+    """A reference holding a copy of the engine's state, counters and step count."""
+    ref = ReferenceStepper(eng.p)
+    ref.load_state(eng.state())
+    ref.set_counters(*eng.counters())
+    ref.step_count = eng.step_count
+    return ref
+
+
+def _first_difference(eng, ref):
+    for name, where in _PASSES:
+        if not np.array_equal(getattr(eng, name).to_numpy(), ref.scratch[name]):
+            return f"pass {where} ({name})"
+    return "pass 3 gather or 4 source"
+
+
+def _step_both_and_compare(eng, ref, steps):
+    """Step both ``steps`` times; assert equality after each; return (static fell, static rose)."""
+    fell = rose = False
+    for n in range(steps):
+        before = ref.static.copy()
+        eng.advance(1)
+        ref.advance(1)
+        a, b = eng.state(), ref.state()
+        assert a.keys() == b.keys()
+        bad = [k for k in a if a[k].dtype != b[k].dtype or not np.array_equal(a[k], b[k])]
+        assert not bad, f"step {eng.step_count - 1} (+{n}): {bad} differ; first in {_first_difference(eng, ref)}"
+        assert eng.counters() == ref.counters(), f"step {eng.step_count - 1}: counters differ"
+        assert eng.step_count == ref.step_count
+        fell |= bool((ref.static < before).any())
+        rose |= bool((ref.static > before).any())
+    return fell, rose
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_reference_matches_engine_on_a_grown_pile(name):
+    eng = build(SCENES[name])
+    eng.advance(400)
+    st = eng.state()
+    assert st["static"].sum() > 0 and st["mobile"].sum() > 0 and (st["vel_x"] != 0).any()
+    if eng.use_flight:
+        assert st["flight"].max() > 0
+    ref = _attach(eng)
+    assert ref.mass_balance() == eng.mass_balance()
+    _, rose = _step_both_and_compare(eng, ref, 50)
+    assert rose, "the window should see mass settle (a growing pile's ground does not fail: the random states test that)"
+
+
+def _random_state(p, rng):
+    """A busy state: a rough cone near Phi0 with spikes, mobile mass everywhere, fast and slow, flying."""
+    n = p.nx
+    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    r = np.hypot(ii - (n - 1) / 2, jj - (n - 1) / 2)
+    per_cell = p.rest_slope // 65536                        # quanta of drop per cell at Phi0
+    static = np.maximum(per_cell * (n / 2 - r), 0) + rng.integers(-per_cell // 2, per_cell // 2, (n, n))
+    spikes = rng.random((n, n)) < 0.05
+    static = np.where(spikes, static + rng.integers(2 * per_cell, 8 * per_cell, (n, n)), static)
+    static = np.maximum(static, 0).astype(np.int64)
+    mobile = np.where(rng.random((n, n)) < 0.6, rng.integers(1, 2 * per_cell, (n, n)), 0)
+    slow = rng.random((n, n)) < 0.35
+    speed = np.where(slow, rng.integers(0, max(p.stop_speed, 1), (n, n)), rng.integers(0, p.vmax, (n, n)))
+    angle = rng.uniform(0, 2 * np.pi, (n, n))
+    state = {"static": static, "mobile": mobile,
+             "vel_x": np.rint(speed * np.cos(angle)).astype(np.int64),
+             "vel_y": np.rint(speed * np.sin(angle)).astype(np.int64)}
+    if p.saltation:
+        state["flight"] = np.where(rng.random((n, n)) < 0.3, rng.integers(1, p.flight_steps + 1, (n, n)), 0)
+    if p.wall is not None:
+        for key in state:
+            state[key] = np.where(p.wall != 0, 0, state[key])
+    return {k: v.astype(np.int32) for k, v in state.items()}
+
+
+@pytest.mark.parametrize("sets", [
+    BASE,
+    BASE + ["boundary.kind=bci", "boundary.radius_cm=1", "rules.random=false"],
+    BASE + ["boundary.kind=box", "rules.directional=false", "rules.thin_friction=false",
+            "rules.rest_static=false"],
+], ids=["bcii_default", "bci_floor_rounding", "box_bare"])
+def test_reference_matches_engine_from_a_random_state(sets):
+    eng = build(sets)
+    p = eng.p
+    state = _random_state(p, np.random.default_rng(20261212))
+    eng.load_state(state)
+    eng.set_counters(10**6, 0)
+    eng.step_count = 123
+    ref = _attach(eng)
+    out_before = ref.counters()[1]
+    fell, rose = _step_both_and_compare(eng, ref, 30)
+    assert fell and rose, "the window should see both release and settling"
+    if p.boundary == "bcii":
+        assert ref.counters()[1] > out_before, "mass should have left the open table"
+
+
+def test_helpers_match_the_engine():
+    for seed in (0, 1, 3, 2**31 - 1):
+        assert seed_key(seed) == engine_seed_key(seed)
+    x = np.array([0, 1, 2, 3, 4, 15, 16, 17, 10**12, 10**18 - 1, 10**18, 2**62, -5], dtype=np.int64)
+    r = isqrt(x)
+    assert r[-1] == 0
+    for xi, ri in zip(x[:-1].tolist(), r[:-1].tolist()):
+        assert ri * ri <= xi < (ri + 1) * (ri + 1)
