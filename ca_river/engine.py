@@ -290,6 +290,7 @@ class Engine:
                 # weights: the drop's slope to each neighbour plus the inertia of the layer
                 weight = ti.Vector([ti.i64(0)] * 8)
                 slope = ti.Vector([ti.i64(0)] * 8)
+                dropq = ti.Vector([ti.i64(0)] * 8)   # h + m drop to each neighbour (quanta), 0 towards a wall
                 total = ti.i64(0)
                 for k in ti.static(range(8)):
                     ni, nj = i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])
@@ -297,6 +298,7 @@ class Engine:
                         hn = ti.i64(0)
                         if self._inside(ni, nj):
                             hn = ti.i64(self.static2[ni, nj] + self.mobile2[ni, nj])
+                        dropq[k] = hc - hn
                         slope[k] = (hc - hn) * ti.static(INV_DIST[k])
                         w = slope[k]
                         if ti.static(self.p.directional):
@@ -311,7 +313,16 @@ class Engine:
                     flying = False
                     if ti.static(self.use_flight):
                         flying = self.flight[i, j] > 0
-                    speed += _sdiv(along_slope * self.p.gravity_gain, ti.i64(1) << 32)
+                    if ti.static(self.p.vector_gravity):
+                        # downhill gradient of h + m, 3x3 (1,2,1)/4-smoothed central differences in
+                        # quanta/cell times SLOPE_ONE / 8; NEIGH8 order: +x, -x, +y, -y, (1,1), (1,-1), (-1,1), (-1,-1)
+                        gx = (2 * (dropq[0] - dropq[1]) + (dropq[4] - dropq[7]) + (dropq[5] - dropq[6])) * 8192
+                        gy = (2 * (dropq[2] - dropq[3]) + (dropq[4] - dropq[7]) + (dropq[6] - dropq[5])) * 8192
+                        nvx = vx + _sdiv(gx * self.p.gravity_gain, ti.i64(1) << 32)
+                        nvy = vy + _sdiv(gy * self.p.gravity_gain, ti.i64(1) << 32)
+                        speed = _isqrt(nvx * nvx + nvy * nvy)
+                    else:
+                        speed += _sdiv(along_slope * self.p.gravity_gain, ti.i64(1) << 32)
                     if not flying:
                         if ti.static(self.p.thin_friction):
                             # Pouliquen's mu(h): tan Phi1 + (tan Phi0 - tan Phi1) c / (m + c), the

@@ -67,6 +67,7 @@ class Params:
     thin_layer: bool
     thin_friction: bool
     rest_static: bool
+    vector_gravity: bool
     saltation: bool
     quenched_noise: bool
     # host arrays
@@ -139,7 +140,7 @@ def make_params(scene: dict) -> Params:
         inertia_slope=round(rules["inertia"] * tan_slope(phi1, qpc)),
         salt_speed=round(salt_cm_s * vel_per_cm_s), flight_steps=flight,
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
-        thin_friction=rules["thin_friction"], rest_static=rules["rest_static"],
+        thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"],
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
