@@ -271,6 +271,27 @@ class Engine:
                             dep = ti.min(ti.i64(mc), ti.max(capacity, ti.i64(0)))
                             h_new = hc + ti.cast(dep, ti.i32)
                             m_new = mc - ti.cast(dep, ti.i32)
+                    if ti.static(self.p.erosion_q16 > 0):
+                        # BCRE: a moving layer on a bed steeper than Phi1 lifts part of its bed
+                        if (not slow) and steepest > self.p.stop_slope:
+                            excess = (steepest - self.p.stop_slope) * ti.i64(mc) // self.p.stop_slope
+                            ero = excess * self.p.erosion_q16 // 65536
+                            # never cut the bed below the Phi1 drop to its steepest neighbour
+                            room = ti.i64(0)
+                            for k in ti.static(range(len(STENCIL))):
+                                ni, nj = i + ti.static(STENCIL[k][0]), j + ti.static(STENCIL[k][1])
+                                if not self._is_wall(ni, nj):
+                                    hn = 0
+                                    if self._inside(ni, nj):
+                                        hn = self.static[ni, nj]
+                                    room = ti.max(room, ti.i64(hc - hn) - self.p.stop_slope // ti.static(INV_DIST[k]))
+                            ero = ti.min(ti.min(ero, room), ti.i64(hc))
+                            if ero > 0:
+                                h_new = hc - ti.cast(ero, ti.i32)
+                                m_new = mc + ti.cast(ero, ti.i32)
+                                # eroded grains join at rest: the layer's momentum is shared
+                                self.vel_x[i, j] = ti.cast(_sdiv(ti.i64(self.vel_x[i, j]) * mc, ti.i64(m_new)), ti.i32)
+                                self.vel_y[i, j] = ti.cast(_sdiv(ti.i64(self.vel_y[i, j]) * mc, ti.i64(m_new)), ti.i32)
             self.static2[i, j] = h_new
             self.mobile2[i, j] = m_new
             self.surf[i, j] = surface   # the exchange keeps h + m, so pass 2 sees the same surface
@@ -305,6 +326,8 @@ class Engine:
                             along = (vx * ti.static(UNIT8[k][0]) + vy * ti.static(UNIT8[k][1])) // VEL_ONE
                             w += along * self.p.inertia_slope // self.p.vmax
                         weight[k] = ti.max(w, ti.i64(0))
+                        if ti.static(self.p.flow_exponent == 2):
+                            weight[k] = (weight[k] >> 8) * (weight[k] >> 8)   # w^2 (scaled; stays in i64)
                         total += weight[k]
                 if total > 0:
                     # gravity pulls along the steepest drop of the free surface on the 16-neighbour

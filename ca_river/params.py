@@ -70,6 +70,8 @@ class Params:
     vector_gravity: bool
     saltation: bool
     quenched_noise: bool
+    flow_exponent: int = 1
+    erosion_q16: int = 0              # erosion rate per step, fixed point / 65536
     # host arrays
     rest_slope_field: np.ndarray | None = field(repr=False, default=None)
     wall: np.ndarray | None = field(repr=False, default=None)
@@ -140,7 +142,7 @@ def make_params(scene: dict) -> Params:
         inertia_slope=round(rules["inertia"] * tan_slope(phi1, qpc)),
         salt_speed=round(salt_cm_s * vel_per_cm_s), flight_steps=flight,
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
-        thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"],
+        thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=round(rules["erosion"] * 65536),
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )

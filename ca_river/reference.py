@@ -241,6 +241,10 @@ class ReferenceStepper:
             If a field leaves the i32 range the engine stores it in (the engine would wrap).
         """
         p = self.p
+        if p.vector_gravity or p.flow_exponent != 1 or p.erosion_q16 > 0:
+            raise NotImplementedError("the numpy reference does not implement rules.vector_gravity, "
+                                      "rules.flow_exponent = 2 or rules.erosion (research flags, issue 3)")
+        p = self.p
         own_wall = self.own_wall
         active = ~own_wall
         rest = self.rest

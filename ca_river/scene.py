@@ -86,6 +86,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "rest_static": Key(True, bool, "-", "a rolling layer that has come to rest settles on any slope up to Phi0 (static friction), not only below Phi1"),
         "saltation": Key(True, bool, "-", "landing grains fly material.saltation_cm before they can settle"),
         "vector_gravity": Key(False, bool, "-", "gravity acts on the layer's velocity as a vector (the 3x3 gradient of h + m): a layer rolling uphill slows down, so a crater's wall can hold moving grains (off: the speed grows with the steepest drop whatever the direction of motion)"),
+        "flow_exponent": Key(1, int, "-", "the transport weights are (slope + inertia term)^p: p = 2 concentrates the flow on the steepest path (flow concentration), p = 1 is multiple-flow-direction", 1, 2),
+        "erosion": Key(0.0, float, "1/step", "BCRE exchange for moving layers: a layer faster than stop_speed on a bed steeper than Phi1 lifts erosion * m * (tan s - tan Phi1) / tan Phi1 of its bed per step (at most the excess over Phi1), so a river digs its bed towards Phi1; 0: off", 0.0, 1.0),
         "inertia": Key(1.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1)", 0.0, 100.0),
         "quenched_noise_deg": Key(0.5, float, "deg", "half-width of the cell-to-cell scatter of Phi0", 0.0, 5.0),
         "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),
