@@ -271,6 +271,27 @@ class Engine:
                             dep = ti.min(ti.i64(mc), ti.max(capacity, ti.i64(0)))
                             h_new = hc + ti.cast(dep, ti.i32)
                             m_new = mc - ti.cast(dep, ti.i32)
+                    if ti.static(self.p.erosion_q16 > 0):
+                        # BCRE: a moving layer on a bed steeper than Phi1 lifts part of its bed
+                        if (not slow) and steepest > self.p.stop_slope:
+                            excess = (steepest - self.p.stop_slope) * ti.i64(mc) // self.p.stop_slope
+                            ero = excess * self.p.erosion_q16 // 65536
+                            # never cut the bed below the Phi1 drop to its steepest neighbour
+                            room = ti.i64(0)
+                            for k in ti.static(range(len(STENCIL))):
+                                ni, nj = i + ti.static(STENCIL[k][0]), j + ti.static(STENCIL[k][1])
+                                if not self._is_wall(ni, nj):
+                                    hn = 0
+                                    if self._inside(ni, nj):
+                                        hn = self.static[ni, nj]
+                                    room = ti.max(room, ti.i64(hc - hn) - self.p.stop_slope // ti.static(INV_DIST[k]))
+                            ero = ti.min(ti.min(ero, room), ti.i64(hc))
+                            if ero > 0:
+                                h_new = hc - ti.cast(ero, ti.i32)
+                                m_new = mc + ti.cast(ero, ti.i32)
+                                # eroded grains join at rest: the layer's momentum is shared
+                                self.vel_x[i, j] = ti.cast(_sdiv(ti.i64(self.vel_x[i, j]) * mc, ti.i64(m_new)), ti.i32)
+                                self.vel_y[i, j] = ti.cast(_sdiv(ti.i64(self.vel_y[i, j]) * mc, ti.i64(m_new)), ti.i32)
             self.static2[i, j] = h_new
             self.mobile2[i, j] = m_new
             self.surf[i, j] = surface   # the exchange keeps h + m, so pass 2 sees the same surface
@@ -290,6 +311,7 @@ class Engine:
                 # weights: the drop's slope to each neighbour plus the inertia of the layer
                 weight = ti.Vector([ti.i64(0)] * 8)
                 slope = ti.Vector([ti.i64(0)] * 8)
+                dropq = ti.Vector([ti.i64(0)] * 8)   # h + m drop to each neighbour (quanta), 0 towards a wall
                 total = ti.i64(0)
                 for k in ti.static(range(8)):
                     ni, nj = i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])
@@ -297,12 +319,15 @@ class Engine:
                         hn = ti.i64(0)
                         if self._inside(ni, nj):
                             hn = ti.i64(self.static2[ni, nj] + self.mobile2[ni, nj])
+                        dropq[k] = hc - hn
                         slope[k] = (hc - hn) * ti.static(INV_DIST[k])
                         w = slope[k]
                         if ti.static(self.p.directional):
                             along = (vx * ti.static(UNIT8[k][0]) + vy * ti.static(UNIT8[k][1])) // VEL_ONE
                             w += along * self.p.inertia_slope // self.p.vmax
                         weight[k] = ti.max(w, ti.i64(0))
+                        if ti.static(self.p.flow_exponent == 2):
+                            weight[k] = (weight[k] >> 8) * (weight[k] >> 8)   # w^2 (scaled; stays in i64)
                         total += weight[k]
                 if total > 0:
                     # gravity pulls along the steepest drop of the free surface on the 16-neighbour
@@ -311,7 +336,16 @@ class Engine:
                     flying = False
                     if ti.static(self.use_flight):
                         flying = self.flight[i, j] > 0
-                    speed += _sdiv(along_slope * self.p.gravity_gain, ti.i64(1) << 32)
+                    if ti.static(self.p.vector_gravity):
+                        # downhill gradient of h + m, 3x3 (1,2,1)/4-smoothed central differences in
+                        # quanta/cell times SLOPE_ONE / 8; NEIGH8 order: +x, -x, +y, -y, (1,1), (1,-1), (-1,1), (-1,-1)
+                        gx = (2 * (dropq[0] - dropq[1]) + (dropq[4] - dropq[7]) + (dropq[5] - dropq[6])) * 8192
+                        gy = (2 * (dropq[2] - dropq[3]) + (dropq[4] - dropq[7]) + (dropq[6] - dropq[5])) * 8192
+                        nvx = vx + _sdiv(gx * self.p.gravity_gain, ti.i64(1) << 32)
+                        nvy = vy + _sdiv(gy * self.p.gravity_gain, ti.i64(1) << 32)
+                        speed = _isqrt(nvx * nvx + nvy * nvy)
+                    else:
+                        speed += _sdiv(along_slope * self.p.gravity_gain, ti.i64(1) << 32)
                     if not flying:
                         if ti.static(self.p.thin_friction):
                             # Pouliquen's mu(h): tan Phi1 + (tan Phi0 - tan Phi1) c / (m + c), the
