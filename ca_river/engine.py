@@ -173,8 +173,8 @@ class Engine:
         self.jet_vel = ti.Vector.field(2, ti.i32, n_jet)
         self.jet_vel.from_numpy(p.jet_vel.astype(np.int32))
         # counters: per step (integer atomics, exact), then accumulated once per step
-        self.step_out = ti.field(ti.i32, ())
-        self.step_in = ti.field(ti.i32, ())
+        self.step_out = ti.field(ti.i64, ())
+        self.step_in = ti.field(ti.i64, ())
         self.total_out = ti.field(ti.i64, ())
         self.total_in = ti.field(ti.i64, ())
         self.stencil = ti.Vector.field(2, ti.i32, len(STENCIL))
@@ -237,7 +237,7 @@ class Engine:
                         surface = ti.max(surface, ti.i64(hc + mc - hn - mn) * ti.static(INV_DIST[k]))
                         capacity = ti.min(capacity, rest // ti.static(INV_DIST[k]) - drop)
                         if slope > rest:
-                            release = ti.max(release, (slope - (rest - self.p.relax_drop)) // ti.static(INV_DIST[k]))
+                            release = ti.max(release, (slope - (rest - ti.i64(self.p.relax_drop))) // ti.static(INV_DIST[k]))
                 if steepest > rest:
                     x = ti.min((release + 1) // 2, ti.i64(hc))
                     x = ti.max(x, ti.i64(1))
@@ -252,12 +252,12 @@ class Engine:
                         flying = self.flight[i, j] > 0
                     vx = ti.i64(self.vel_x[i, j])
                     vy = ti.i64(self.vel_y[i, j])
-                    slow = vx * vx + vy * vy <= ti.i64(self.p.stop_speed) * self.p.stop_speed
+                    slow = vx * vx + vy * vy <= ti.i64(self.p.stop_speed) * ti.i64(self.p.stop_speed)
                     if slow and not flying:
                         # a slow layer feels the slope of its own free surface, not of its bed:
                         # a pond whose surface is below Phi1 settles even on a steep bed
                         s_eff = surface
-                        stop = s_eff < self.p.stop_slope
+                        stop = s_eff < ti.i64(self.p.stop_slope)
                         if ti.static(self.p.rest_static):
                             # static friction: a layer come to rest stays put on any slope up to its Phi0
                             if ti.min(s_eff, steepest) <= rest:
@@ -265,7 +265,7 @@ class Engine:
                         if ti.static(self.p.thin_layer):
                             # h_stop(s) = c (tan Phi0 - s) / (s - tan Phi1), cross-multiplied
                             if not stop and s_eff < rest:
-                                stop = ti.i64(mc) * (s_eff - self.p.stop_slope) < \
+                                stop = ti.i64(mc) * (s_eff - ti.i64(self.p.stop_slope)) < \
                                     ti.i64(self.p.h_stop_quanta) * (rest - s_eff)
                         if stop:
                             dep = ti.min(ti.i64(mc), ti.max(capacity, ti.i64(0)))
@@ -273,9 +273,9 @@ class Engine:
                             m_new = mc - ti.cast(dep, ti.i32)
                     if ti.static(self.p.erosion_q16 > 0):
                         # BCRE: a moving layer on a bed steeper than Phi1 lifts part of its bed
-                        if (not slow) and steepest > self.p.stop_slope:
-                            excess = (steepest - self.p.stop_slope) * ti.i64(mc) // self.p.stop_slope
-                            ero = excess * self.p.erosion_q16 // 65536
+                        if (not slow) and steepest > ti.i64(self.p.stop_slope):
+                            excess = (steepest - ti.i64(self.p.stop_slope)) * ti.i64(mc) // ti.i64(self.p.stop_slope)
+                            ero = excess * ti.i64(self.p.erosion_q16) // 65536
                             # never cut the bed below the Phi1 drop to its steepest neighbour
                             room = ti.i64(0)
                             for k in ti.static(range(len(STENCIL))):
@@ -284,7 +284,7 @@ class Engine:
                                     hn = 0
                                     if self._inside(ni, nj):
                                         hn = self.static[ni, nj]
-                                    room = ti.max(room, ti.i64(hc - hn) - self.p.stop_slope // ti.static(INV_DIST[k]))
+                                    room = ti.max(room, ti.i64(hc - hn) - ti.i64(self.p.stop_slope) // ti.static(INV_DIST[k]))
                             ero = ti.min(ti.min(ero, room), ti.i64(hc))
                             if ero > 0:
                                 h_new = hc - ti.cast(ero, ti.i32)
@@ -324,7 +324,7 @@ class Engine:
                         w = slope[k]
                         if ti.static(self.p.directional):
                             along = (vx * ti.static(UNIT8[k][0]) + vy * ti.static(UNIT8[k][1])) // VEL_ONE
-                            w += along * self.p.inertia_slope // self.p.vmax
+                            w += along * ti.i64(self.p.inertia_slope) // ti.i64(self.p.vmax)
                         weight[k] = ti.max(w, ti.i64(0))
                         if ti.static(self.p.flow_exponent == 2):
                             weight[k] = (weight[k] >> 8) * (weight[k] >> 8)   # w^2 (scaled; stays in i64)
@@ -341,23 +341,23 @@ class Engine:
                         # quanta/cell times SLOPE_ONE / 8; NEIGH8 order: +x, -x, +y, -y, (1,1), (1,-1), (-1,1), (-1,-1)
                         gx = (2 * (dropq[0] - dropq[1]) + (dropq[4] - dropq[7]) + (dropq[5] - dropq[6])) * 8192
                         gy = (2 * (dropq[2] - dropq[3]) + (dropq[4] - dropq[7]) + (dropq[6] - dropq[5])) * 8192
-                        nvx = vx + _sdiv(gx * self.p.gravity_gain, ti.i64(1) << 32)
-                        nvy = vy + _sdiv(gy * self.p.gravity_gain, ti.i64(1) << 32)
+                        nvx = vx + _sdiv(gx * ti.i64(self.p.gravity_gain), ti.i64(1) << 32)
+                        nvy = vy + _sdiv(gy * ti.i64(self.p.gravity_gain), ti.i64(1) << 32)
                         speed = _isqrt(nvx * nvx + nvy * nvy)
                     else:
-                        speed += _sdiv(along_slope * self.p.gravity_gain, ti.i64(1) << 32)
+                        speed += _sdiv(along_slope * ti.i64(self.p.gravity_gain), ti.i64(1) << 32)
                     if not flying:
                         if ti.static(self.p.thin_friction):
                             # Pouliquen's mu(h): tan Phi1 + (tan Phi0 - tan Phi1) c / (m + c), the
                             # inverse of h_stop(s); a thin layer brakes on slopes below Phi0
                             c = ti.i64(self.p.h_stop_quanta)
                             rest_c = self._rest(i, j)
-                            mu = self.p.stop_slope + (rest_c - self.p.stop_slope) * c // (ti.i64(m) + c)
-                            speed -= _sdiv(mu * self.p.gravity_gain, ti.i64(1) << 32)
+                            mu = ti.i64(self.p.stop_slope) + (rest_c - ti.i64(self.p.stop_slope)) * c // (ti.i64(m) + c)
+                            speed -= _sdiv(mu * ti.i64(self.p.gravity_gain), ti.i64(1) << 32)
                         else:
-                            speed -= self.p.friction
+                            speed -= ti.i64(self.p.friction)
                     speed = ti.min(ti.max(speed, ti.i64(0)), ti.i64(self.p.vmax))
-                    if along_slope > self._rest(i, j) and speed < self.p.stop_speed:
+                    if along_slope > self._rest(i, j) and speed < ti.i64(self.p.stop_speed):
                         # no static friction holds a surface steeper than Phi0: the layer starts
                         # to roll (gravity's excess there can be below one velocity unit per step)
                         speed = ti.i64(self.p.stop_speed)
@@ -385,7 +385,7 @@ class Engine:
                                 lost += share
                     if ti.static(self.open_edge):
                         if lost > 0:
-                            self.step_out[None] += lost
+                            self.step_out[None] += ti.i64(lost)
                     # the layer keeps moving along its mean outflow direction
                     dir_x = ti.i64(0)
                     dir_y = ti.i64(0)
@@ -446,7 +446,7 @@ class Engine:
         # 4. the funnel: this step's quanta, shared over the jet's cells
         for k in self.jet_weight:
             w = self.jet_weight[k]
-            add = (inject_after * w) // self.p.jet_weight_total - (inject_before * w) // self.p.jet_weight_total
+            add = (inject_after * w) // ti.i64(self.p.jet_weight_total) - (inject_before * w) // ti.i64(self.p.jet_weight_total)
             if add > 0:
                 c = self.jet_cell[k]
                 old = ti.i64(self.mobile[c])
@@ -457,7 +457,7 @@ class Engine:
                 if ti.static(self.use_flight):
                     self.flight[c] = ti.cast((old * self.flight[c] + add * self.p.flight_steps) // total, ti.i32)
                 self.mobile[c] = ti.cast(total, ti.i32)
-                self.step_in[None] += ti.cast(add, ti.i32)
+                self.step_in[None] += add
 
         # 5. exact bookkeeping, once per step
         for _ in range(1):

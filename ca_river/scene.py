@@ -275,6 +275,15 @@ def _check_consistency(scene: dict) -> None:
     if bnd["kind"] == "bci" and bnd["radius_cm"] > half:
         raise SceneError(f"boundary.radius_cm = {bnd['radius_cm']:g} does not fit on the lattice: it must be at most lattice.size_cm / 2 = {half:g} cm.")
     src = scene["source"]
+    # Heights are i32 quanta: the tallest pile this scene can build must fit with room to spare.
+    q_cm = lat["dx_cm"] / scene["numerics"]["quanta_per_cell"]
+    open_area = math.pi * bnd["radius_cm"] ** 2 if bnd["kind"] == "bci" else lat["size_cm"] ** 2
+    poured = src["flux_cm3_s"] * min(scene["run"]["duration_s"], src["pour_s"])
+    tallest_cm = half * math.tan(math.radians(mat["rest_angle_deg"])) * 1.5 + (poured / open_area if bnd["kind"] != "bcii" else 0.0)
+    if tallest_cm / q_cm > 2**30:
+        raise SceneError(
+            f"numerics.quanta_per_cell = {scene['numerics']['quanta_per_cell']} makes a height quantum of {q_cm:.3g} cm, "
+            f"too small to count a pile up to {tallest_cm:.3g} cm tall in 32-bit integers; use fewer quanta per cell.")
     if abs(src["x_cm"]) > half or abs(src["y_cm"]) > half:
         raise SceneError(f"the impact point ({src['x_cm']:g}, {src['y_cm']:g}) cm lies off the lattice (half-size {half:g} cm).")
 
