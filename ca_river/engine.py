@@ -365,6 +365,8 @@ class Engine:
                     if ti.static(self.p.random):
                         u = _rand24(ti.u32(self.seed_key), step, i * self.p.ny + j) << 4
                     mm = ti.i64(m) * speed
+                    # one division for all shares: weight * recip <= 2^48 since weight <= total
+                    recip = (ti.i64(1) << 48) // total
                     cum = ti.i64(0)
                     sent_before = ti.i64(0)
                     lost = 0
@@ -372,13 +374,13 @@ class Engine:
                         share = 0
                         if ti.static(self.p.random):
                             # cumulative stochastic rounding: unbiased, and never more than m in all
-                            cum += weight[k] * 65536 // total
+                            cum += (weight[k] * recip) >> 32
                             sent = (mm * cum + u) // (ti.i64(VEL_ONE) << 16)
                             share = ti.cast(sent - sent_before, ti.i32)
                             sent_before = sent
                         else:
                             # each share floored on its own: mirror-symmetric, for the symmetry tests
-                            share = ti.cast(mm * (weight[k] * 65536 // total) // (ti.i64(VEL_ONE) << 16), ti.i32)
+                            share = ti.cast(mm * ((weight[k] * recip) >> 32) // (ti.i64(VEL_ONE) << 16), ti.i32)
                         self.send[i, j, k] = share
                         if ti.static(self.open_edge):
                             if not self._inside(i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])):
@@ -390,7 +392,7 @@ class Engine:
                     dir_x = ti.i64(0)
                     dir_y = ti.i64(0)
                     for k in ti.static(range(8)):
-                        frac = weight[k] * VEL_ONE // total   # bounded, so the square below fits in i64
+                        frac = (weight[k] * recip) >> 36   # at most VEL_ONE, so the square below fits in i64
                         dir_x += frac * ti.static(UNIT8[k][0])
                         dir_y += frac * ti.static(UNIT8[k][1])
                     norm = _isqrt(dir_x * dir_x + dir_y * dir_y)

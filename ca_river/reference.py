@@ -332,19 +332,20 @@ class ReferenceStepper:
         # no static friction holds a surface steeper than Phi0: the layer starts to roll
         speed = np.where((surface > rest) & (speed < p.stop_speed), p.stop_speed, speed)
         mm = m2 * speed
+        recip = (1 << 48) // total_safe       # the kernel's single division for all shares
         shares = []
         if p.random:
             u = rand24(self.key, step_index, self.cells) << 4
             cum = np.zeros(self.shape, dtype=np.int64)
             sent_before = np.zeros(self.shape, dtype=np.int64)
             for w in weights:
-                cum = cum + w * 65536 // total_safe
+                cum = cum + ((w * recip) >> 32)
                 sent = (mm * cum + u) // (VEL_ONE << 16)
                 shares.append(np.where(go, sent - sent_before, 0))
                 sent_before = sent
         else:
             for w in weights:
-                shares.append(np.where(go, mm * (w * 65536 // total_safe) // (VEL_ONE << 16), 0))
+                shares.append(np.where(go, mm * ((w * recip) >> 32) // (VEL_ONE << 16), 0))
         step_out = 0
         if self.open_edge:
             lost = np.zeros(self.shape, dtype=np.int64)
@@ -354,7 +355,7 @@ class ReferenceStepper:
         dir_x = np.zeros(self.shape, dtype=np.int64)
         dir_y = np.zeros(self.shape, dtype=np.int64)
         for w, (ux, uy) in zip(weights, UNIT8):
-            frac = w * VEL_ONE // total_safe
+            frac = (w * recip) >> 36
             dir_x += frac * ux
             dir_y += frac * uy
         norm = isqrt(dir_x * dir_x + dir_y * dir_y)

@@ -7,14 +7,15 @@ from conftest import build, steps_for
 
 
 def test_point_source_grows_a_round_cone_at_the_rest_angle():
-    eng = build(["lattice.size_cm=6", "source.flux_cm3_s=1.0", "rules.saltation=false", "run.seed=5"])
-    eng.advance(steps_for(eng, 24.0))
+    # 15 cm^3 poured: a pile of about 2.6 cm radius, well inside the 4 cm half-table
+    eng = build(["lattice.size_cm=8", "source.flux_cm3_s=0.5", "rules.saltation=false", "run.seed=5"])
+    eng.advance(steps_for(eng, 30.0))
     p = eng.p
     st = eng.state()
     h = st["static"] * p.q_cm
     centre = ((p.nx - 1) / 2, (p.ny - 1) / 2)
     radii = radius_by_azimuth_cm(h, p.dx_cm, centre, bins=36)
-    assert radii.mean() > 1.8   # a pile of about 20 cells radius
+    assert 2.3 < radii.mean() < 3.5
     assert np.abs(radii / radii.mean() - 1).max() < 0.05
     # flank: height against radius between 0.3 R and 0.8 R
     ii, jj = np.indices(h.shape)
@@ -23,6 +24,6 @@ def test_point_source_grows_a_round_cone_at_the_rest_angle():
     band = (r > 0.3 * R) & (r < 0.8 * R)
     slope = -np.polyfit(r[band], h[band], 1)[0]
     flank_deg = np.degrees(np.arctan(slope))
-    assert abs(flank_deg - 36.5) < 1.5, flank_deg
+    assert abs(flank_deg - 36.5) < 1.0, flank_deg   # measured 35.53 deg (seed 6: 36.13)
     # almost no mass in motion
     assert st["mobile"].sum() < 0.02 * (st["static"].sum() + st["mobile"].sum())
