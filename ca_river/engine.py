@@ -38,7 +38,7 @@ wall mask only for a closed cylinder, outflow counting only on the open table.
 import numpy as np
 import taichi as ti
 
-from .params import INV_DIST, NEIGH8, STENCIL, UNIT8, Params, VEL_ONE
+from .params import AWAKE_HALO, BLOCK, INV_DIST, NEIGH8, STENCIL, UNIT8, Params, VEL_ONE
 
 _INITIALISED: dict = {}
 
@@ -181,6 +181,13 @@ class Engine:
         self.stencil.from_numpy(np.array(STENCIL, dtype=np.int32))
         self.inv_dist = ti.field(ti.i64, len(STENCIL))
         self.inv_dist.from_numpy(np.array(INV_DIST, dtype=np.int64))
+        self.use_skip = p.skip_frozen
+        if self.use_skip:
+            # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step
+            blocks = (-(-p.nx // BLOCK), -(-p.ny // BLOCK))
+            self.awake = ti.field(ti.i32, blocks)
+            self.awake_next = ti.field(ti.i32, blocks)
+            self.awake.fill(1)
         self.step_count = 0
         self.seed_key = seed_key(p.seed)
 
@@ -202,6 +209,37 @@ class Engine:
         return blocked
 
     @ti.func
+    def _is_awake(self, i, j):
+        result = True
+        if ti.static(self.use_skip):
+            result = self.awake[i // BLOCK, j // BLOCK] != 0
+        return result
+
+    @ti.func
+    def _wake_around(self, i, j):
+        """Wake the block of (i, j) and each neighbouring block within AWAKE_HALO cells of it."""
+        bi, bj = i // BLOCK, j // BLOCK
+        oi, oj = i % BLOCK, j % BLOCK
+        for a in ti.static(range(-1, 2)):
+            for b in ti.static(range(-1, 2)):
+                near_i = True
+                near_j = True
+                if ti.static(a == -1):
+                    near_i = oi < AWAKE_HALO
+                if ti.static(a == 1):
+                    near_i = oi >= BLOCK - AWAKE_HALO
+                if ti.static(b == -1):
+                    near_j = oj < AWAKE_HALO
+                if ti.static(b == 1):
+                    near_j = oj >= BLOCK - AWAKE_HALO
+                ni, nj = bi + a, bj + b
+                if near_i and near_j and 0 <= ni < self.awake.shape[0] and 0 <= nj < self.awake.shape[1]:
+                    # every writer stores the same 1, so the race is benign; reading first
+                    # keeps the common case (already awake) a cached load, not a store
+                    if self.awake_next[ni, nj] == 0:
+                        self.awake_next[ni, nj] = 1
+
+    @ti.func
     def _rest(self, i, j):
         value = ti.i64(self.p.rest_slope)
         if ti.static(self.use_noise):
@@ -218,7 +256,7 @@ class Engine:
             h_new = hc
             m_new = mc
             surface = ti.i64(0)     # steepest drop of the free surface h + m
-            if not self._is_wall(i, j):
+            if not self._is_wall(i, j) and self._is_awake(i, j):
                 rest = self._rest(i, j)
                 steepest = ti.i64(0)
                 capacity = ti.i64(1 << 40)
@@ -298,6 +336,7 @@ class Engine:
 
         # 2. motion: speed from the slope along the flow, shares to the 8 neighbours
         for i, j in self.static:
+          if self._is_awake(i, j):   # a sleeping cell's shares and velocity are already zero
             m = self.mobile2[i, j]
             vx_out = 0
             vy_out = 0
@@ -406,7 +445,7 @@ class Engine:
 
         # 3. gather what the neighbours sent, with its momentum and flight
         for i, j in self.static:
-            if not self._is_wall(i, j):
+            if not self._is_wall(i, j) and self._is_awake(i, j):
                 stay = self.mobile2[i, j]
                 for k in ti.static(range(8)):
                     stay -= self.send[i, j, k]
@@ -438,6 +477,9 @@ class Engine:
                     vx_new = ti.cast(_sdiv(mom_x, mass), ti.i32)
                     vy_new = ti.cast(_sdiv(mom_y, mass), ti.i32)
                     fly_new = ti.cast(fly // mass, ti.i32)
+                if ti.static(self.use_skip):
+                    if mass > 0 or self.mobile2[i, j] > 0 or self.static2[i, j] != self.static[i, j]:
+                        self._wake_around(i, j)
                 self.static[i, j] = self.static2[i, j]
                 self.mobile[i, j] = ti.cast(mass, ti.i32)
                 self.vel_x[i, j] = vx_new
@@ -460,8 +502,14 @@ class Engine:
                     self.flight[c] = ti.cast((old * self.flight[c] + add * self.p.flight_steps) // total, ti.i32)
                 self.mobile[c] = ti.cast(total, ti.i32)
                 self.step_in[None] += add
+                if ti.static(self.use_skip):
+                    self._wake_around(c[0], c[1])
 
-        # 5. exact bookkeeping, once per step
+        # 5. exact bookkeeping, once per step; next step's awake blocks
+        if ti.static(self.use_skip):
+            for bi, bj in self.awake:
+                self.awake[bi, bj] = self.awake_next[bi, bj]
+                self.awake_next[bi, bj] = 0
         for _ in range(1):
             self.total_out[None] += self.step_out[None]
             self.total_in[None] += self.step_in[None]
@@ -486,7 +534,10 @@ class Engine:
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
-        """Set the lattice state from arrays shaped like :meth:`state`'s."""
+        """Set the lattice state from arrays shaped like :meth:`state`'s (every block wakes)."""
+        if self.use_skip:
+            self.awake.fill(1)
+            self.awake_next.fill(0)
         self.static.from_numpy(state["static"].astype(np.int32))
         self.mobile.from_numpy(state["mobile"].astype(np.int32))
         self.vel_x.from_numpy(state.get("vel_x", np.zeros_like(state["static"])).astype(np.int32))

@@ -31,6 +31,10 @@ STENCIL = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1),
 #: The 8 neighbours the rolling layer moves to (the first 8 of STENCIL) and their unit vectors.
 NEIGH8 = STENCIL[:8]
 UNIT8 = [(round(VEL_ONE * di / math.hypot(di, dj)), round(VEL_ONE * dj / math.hypot(di, dj))) for di, dj in NEIGH8]
+#: Frozen-block skipping: blocks of BLOCK^2 cells; a change wakes the blocks within
+#: AWAKE_HALO cells (the 16-neighbour reach of a failure test, 2, plus one cell of motion).
+BLOCK = 16
+AWAKE_HALO = 3
 INV_DIST = [round(SLOPE_ONE / math.hypot(di, dj)) for di, dj in STENCIL]
 
 
@@ -70,6 +74,7 @@ class Params:
     vector_gravity: bool
     saltation: bool
     quenched_noise: bool
+    skip_frozen: bool
     flow_exponent: int = 1
     erosion_q16: int = 0              # erosion rate per step, fixed point / 65536
     # host arrays
@@ -144,6 +149,7 @@ def make_params(scene: dict) -> Params:
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=round(rules["erosion"] * 65536),
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
+        skip_frozen=num["skip_frozen"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
     if p.quenched_noise:

@@ -99,6 +99,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "numerics": {
         "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
+        "skip_frozen": Key(True, bool, "-", "skip 16x16 blocks where nothing moved (the result is the same bit for bit)"),
         "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell", 8, 65536),
     },
 }

@@ -78,3 +78,21 @@ def test_scene_compiles_only_what_it_enables():
     assert not hasattr(bare, "flight") and not hasattr(bare, "rest_slope")
     assert not hasattr(bare, "wall")
     assert hasattr(build(SMALL + ["boundary.kind=bci", "boundary.radius_cm=1"]), "wall")
+
+
+@pytest.mark.parametrize("boundary", [["boundary.kind=bcii"], ["boundary.kind=bci", "boundary.radius_cm=2"],
+                                      ["boundary.kind=box"]])
+def test_skipping_frozen_blocks_changes_no_bit(boundary):
+    # a pile on a table wider than it, so that many blocks sleep; pour, then let it settle
+    sets = ["lattice.size_cm=6", "source.flux_cm3_s=1.0", "source.pour_s=5"] + boundary
+    runs = []
+    for skip in ("true", "false"):
+        eng = build(sets + [f"numerics.skip_frozen={skip}"])
+        eng.advance(steps_for(eng, 7.0))
+        runs.append((eng.state(), eng.counters(), eng))
+    (a, ca, skipping), (b, cb, _) = runs
+    assert ca == cb
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    asleep = skipping.awake.to_numpy() == 0
+    assert asleep.mean() > 0.3, "the test must exercise sleeping blocks"
