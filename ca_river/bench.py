@@ -141,7 +141,8 @@ def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | N
     import taichi as ti
 
     arch_used = init_taichi(arch, threads)
-    stream = stream_gb_s()
+    # Mesa's software Vulkan device refuses buffers of 256 MB; GPUs and the CPU take them
+    stream = stream_gb_s(1 << 28 if arch_used in ("x64", "arm64", "cuda") else 1 << 24)
     progress(f"copy bandwidth: {stream:.1f} GB/s")
     launch = launch_overhead_us()
     rows = []
@@ -149,10 +150,14 @@ def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | N
     for n in sizes:
         params = make_params(_scene_for(n))
         state = busy_state(params)
-        eng = Engine(params)
-        eng.load_state(state)
-        eng.advance(1)
-        ti.sync()
+        try:
+            eng = Engine(params)
+            eng.load_state(state)
+            eng.advance(1)
+            ti.sync()
+        except RuntimeError as exc:   # e.g. a software Vulkan device's dispatch limit
+            progress(f"{n}x{n}: the {arch_used} device refused this lattice ({str(exc).strip()[:60]}); skipped")
+            continue
 
         def engine_steps(k):
             eng.advance(k)

@@ -116,6 +116,11 @@ def _dispatch(args) -> int:
         return stop.exit_status
     except OSError as exc:
         raise SceneError(f"writing to {out} failed: {exc.strerror or exc}; the last checkpoint is intact.") from None
+    except RuntimeError as exc:
+        if "Dispatch error" in str(exc) or "not_supported" in str(exc):
+            raise SceneError(f"the {args.arch} device refused this lattice (too many cells for one dispatch); "
+                             "use a smaller lattice or --arch cpu.") from None
+        raise
     mass = summary["mass"]
     print(f"{out}: {summary['steps']} steps, {summary['sim_time_s']:.1f} s simulated in {summary['wall_s']:.1f} s on {summary['arch']}; "
           f"radius {summary['final']['radius_cm']:.2f} cm; mass injected {mass['injected_cm3']:.3f} cm^3, "
