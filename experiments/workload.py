@@ -58,7 +58,7 @@ def main() -> None:
     keep = r > 1.0
     if keep.sum() >= 3:
         exponent = np.polyfit(np.log(r[keep]), np.log(wall[keep]), 1)[0]
-        print(f"wall time ~ r^{exponent:.2f} (updating the whole lattice: wall ~ sim ~ r^3 at fixed table)")
+        print(f"wall time ~ r^{exponent:.2f} within this run (a fixed table updated whole gives r^3; a table sized to each final radius R, updated whole, costs R^5)")
     print(f"overall {sim[-1] / wall[-1]:.2f} simulated seconds per wall second")
 
 
