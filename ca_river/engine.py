@@ -7,7 +7,7 @@ State per cell (all integers, see :mod:`ca_river.params` for the units):
 - ``vel_x``, ``vel_y``: the rolling layer's velocity (its directional memory);
 - ``flight`` (only with saltation): steps a landing grain still flies before it can settle.
 
-One step is four passes of one kernel, each a parallel loop that writes only its own
+One step is five passes of one kernel, each a parallel loop that writes only its own
 cell, so no result depends on the order cells are visited and no atomics touch the
 state (integer atomics only count the outflow and the injected mass):
 
@@ -27,11 +27,15 @@ state (integer atomics only count the outflow and the injected mass):
    sender's velocity vector (momentum is advected, not re-aimed along the lattice
    direction, which would cancel the sideways parts and brake every spreading flow);
 4. source: the funnel's quanta land on the jet's cells with the outward saltation
-   velocity.
+   velocity;
+5. bookkeeping: the step's injected and outflow counts, and which 16x16 blocks are
+   awake next step (numerics.skip_frozen: a block sleeps while nothing moved or
+   changed within 3 cells of it, which provably leaves the same bits).
 
 Optional rule terms exist only when the scene turns them on (``ti.static`` flags):
 a field for flight only with saltation, a field of Phi0 only with quenched noise, a
-wall mask only for a closed cylinder, outflow counting only on the open table.
+wall mask only for a closed cylinder, outflow counting only on the open table, the
+block masks only with skipping.
 """
 
 
@@ -177,10 +181,6 @@ class Engine:
         self.step_in = ti.field(ti.i64, ())
         self.total_out = ti.field(ti.i64, ())
         self.total_in = ti.field(ti.i64, ())
-        self.stencil = ti.Vector.field(2, ti.i32, len(STENCIL))
-        self.stencil.from_numpy(np.array(STENCIL, dtype=np.int32))
-        self.inv_dist = ti.field(ti.i64, len(STENCIL))
-        self.inv_dist.from_numpy(np.array(INV_DIST, dtype=np.int64))
         self.use_skip = p.skip_frozen
         if self.use_skip:
             # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step

@@ -159,8 +159,11 @@ def run_scene(scene: dict, out: Path, *, arch: str = "cpu", threads: int | None 
     """
     out = Path(out)
     check_out_dir(out, force=force)
-    for stale in (CHECKPOINT, "summary.json", "timeseries.csv"):
-        (out / stale).unlink(missing_ok=True)
+    # a forced restart must not leave the old run's files among the new ones
+    stale = [out / CHECKPOINT, out / "summary.json", out / "timeseries.csv", out / "pile.gif"]
+    stale += list((out / "snapshots").glob("snap_*.npz")) + list((out / "frames").glob("frame_*.png"))
+    for path in stale:
+        path.unlink(missing_ok=True)
     return _Run(scene, out, arch, threads, gif, progress).execute()
 
 

@@ -106,8 +106,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
 
 #: Cells above this count are refused before any memory is touched.
 MAX_CELLS = 16384 * 16384
-#: Bytes of lattice state per cell (fields of the engine plus host copies), for the memory check.
-BYTES_PER_CELL = 64
+#: Bytes per cell for the memory check: the engine's fields (about 90) plus the host's
+#: copies while sampling and writing snapshots (about 60).
+BYTES_PER_CELL = 160
 
 
 def describe_keys() -> list[tuple[str, Any, str, str]]:
