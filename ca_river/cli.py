@@ -33,6 +33,16 @@ def _parser() -> argparse.ArgumentParser:
                      help="continue the unfinished run in DIR from its newest checkpoint")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    sweep = sub.add_parser("sweep", help="run the cartesian product of a sweep file's values, one run folder each")
+    sweep.add_argument("file", type=Path)
+    sweep.add_argument("--out", type=Path, required=True)
+    sweep.add_argument("--executor", choices=("local", "dask"), default="local")
+    sweep.add_argument("--workers", type=int, default=None, help="points run at once (default: one per core)")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing dask scheduler")
+    sweep.add_argument("--resume", action="store_true", help="skip finished points, continue unfinished ones")
+    sweep.add_argument("--force", action="store_true", help="start an existing sweep folder over")
+    sweep.add_argument("--quiet", action="store_true")
+
     sub.add_parser("scenes", help="list the built-in scenes")
     keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
     keys.add_argument("--markdown", action="store_true", help="as the Markdown table the README carries")
@@ -81,6 +91,16 @@ def _dispatch(args) -> int:
             else:
                 print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
         return 0
+    if args.command == "sweep":
+        from .sweep import load_sweep, run_sweep
+
+        if args.workers is not None and args.workers < 1:
+            raise SceneError(f"--workers must be at least 1, not {args.workers}.")
+        rows = run_sweep(load_sweep(args.file), args.out, executor=args.executor, workers=args.workers,
+                         scheduler=args.scheduler, resume=args.resume, force=args.force, progress=not args.quiet)
+        failed = [r for r in rows if r["status"] != "complete"]
+        print(f"{args.out}: {len(rows) - len(failed)} of {len(rows)} points complete; results in {args.out / 'results.csv'}")
+        return 1 if failed else 0
     if args.command == "bench":
         from .bench import main_bench
 

@@ -1,3 +1,4 @@
+import math
 import os
 import subprocess
 import sys
@@ -56,3 +57,27 @@ def run_cli(*args, cwd=None, timeout=300):
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
     return subprocess.run([sys.executable, "-m", "ca_river.cli", *args], capture_output=True, text=True,
                           cwd=cwd, env=env, timeout=timeout)
+
+
+# TOML text for generated documents (the fuzz tests of scenes and sweeps)
+def toml_value(v, depth=0):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, str):
+        return '"' + "".join(c if c.isprintable() and c not in '"\\' else f"\\u{ord(c):04x}" for c in v) + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x, depth + 1) for x in v) + "]"
+    return "{" + ", ".join(f"{toml_value(str(k))} = {toml_value(x, depth + 1)}" for k, x in v.items()) + "}"
+
+
+def to_toml(doc):
+    lines = [f"{toml_value(str(k))} = {toml_value(v)}" for k, v in doc.items() if not isinstance(v, dict)]
+    for section, body in doc.items():
+        if isinstance(body, dict):
+            lines.append(f"[{toml_value(str(section))}]")
+            lines += [f"{toml_value(str(k))} = {toml_value(v)}" for k, v in body.items()]
+    return "\n".join(lines) + "\n"

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from ca_river.errors import SceneError
 from ca_river.scene import SCHEMA, load_scene, parse_set, resolve_scene
+from conftest import to_toml
 
 FUZZ = settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -36,29 +37,6 @@ def documents(draw):
         if isinstance(body, dict):
             body[key] = draw(values)
     return doc
-
-
-def toml_value(v, depth=0):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
-    if isinstance(v, str):
-        return '"' + "".join(c if c.isprintable() and c not in '"\\' else f"\\u{ord(c):04x}" for c in v) + '"'
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x, depth + 1) for x in v) + "]"
-    return "{" + ", ".join(f"{toml_value(str(k))} = {toml_value(x, depth + 1)}" for k, x in v.items()) + "}"
-
-
-def to_toml(doc):
-    lines = [f"{toml_value(str(k))} = {toml_value(v)}" for k, v in doc.items() if not isinstance(v, dict)]
-    for section, body in doc.items():
-        if isinstance(body, dict):
-            lines.append(f"[{toml_value(str(section))}]")
-            lines += [f"{toml_value(str(k))} = {toml_value(v)}" for k, v in body.items()]
-    return "\n".join(lines) + "\n"
 
 
 def _accepted_means_applied(doc, scene):
