@@ -43,6 +43,11 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--force", action="store_true", help="start an existing sweep folder over")
     sweep.add_argument("--quiet", action="store_true")
 
+    exp = sub.add_parser("experiment", help="run a named experiment")
+    exp.add_argument("name", choices=("stability",))
+    exp.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME)")
+    exp.add_argument("--fast", action="store_true", help="leave out the slowest cases")
+
     sub.add_parser("scenes", help="list the built-in scenes")
     keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
     keys.add_argument("--markdown", action="store_true", help="as the Markdown table the README carries")
@@ -91,6 +96,17 @@ def _dispatch(args) -> int:
             else:
                 print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
         return 0
+    if args.command == "experiment":
+        from .runner import check_out_dir
+        from .stability import run_stability
+
+        out = args.out or Path("runs") / args.name
+        check_out_dir(out, force=True)
+        rows = run_stability(out, include_slow=not args.fast)
+        bad = [r["case"] for r in rows if r["outcome"] == "ok" and not (
+            r["finite"] and r["mass_residual_cm3"] == 0 and r["above_rest_cells"] == 0)]
+        print(f"{out / 'stability.csv'}: {len(rows)} cases, {len(bad)} failing" + (f": {', '.join(bad)}" if bad else ""))
+        return 1 if bad else 0
     if args.command == "sweep":
         from .sweep import load_sweep, run_sweep
 
