@@ -17,14 +17,14 @@ from . import __version__
 from .errors import SceneError
 from .io import atomic_write_text, read_npz, write_csv, write_json, write_npz
 from .observables import apex_height_cm, footprint_radius_cm
-from . import river
+from . import regimes, river
 from .params import make_params
 from .river import RiverTracker
 from .scene import dumps_scene
 
 TIMESERIES_COLUMNS = ["time_s", "mass_cm3", "mobile_cm3", "radius_cm", "apex_height_cm",
                       "injected_cm3", "outflow_cm3"]
-RIVER_COLUMNS = ["river_azimuth_deg", "omega_rad_s", "river_share", "foot_radius_at_river_cm",
+RIVER_COLUMNS = ["river_azimuth_deg", "omega_rad_s", "river_share", "foot_flux_cm3", "foot_radius_at_river_cm",
                  "helicoid_jump_cm", "helicoid_jump_azimuth_deg"]
 
 
@@ -217,7 +217,7 @@ class _Run:
         state = self.engine.state()
         injected, outflow = self.engine.counters()
         table = np.array([[row[c] for c in self.columns] for row in self.rows], dtype=np.float64)
-        write_csv(self.out / "timeseries.csv", self.columns, self.rows)
+        self.write_timeseries()
         tracker = json.dumps(self.tracker.state()) if self.tracker else ""
         write_npz(self.out / CHECKPOINT, step=np.int64(self.step), injected=np.int64(injected),
                   outflow=np.int64(outflow), rows=table.reshape(-1, len(self.columns)),
@@ -261,6 +261,19 @@ class _Run:
                       mobile_cm=(st["mobile"] * p.q_cm).astype(np.float32),
                       time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm))
 
+    def regimes(self) -> list[str]:
+        """The regime label of every row so far (a trailing window: earlier labels never change)."""
+        col = {c: [r[c] for r in self.rows] for c in ("time_s", "foot_flux_cm3", "river_azimuth_deg", "river_share")}
+        return regimes.classify(col["time_s"], col["foot_flux_cm3"], col["river_azimuth_deg"], col["river_share"],
+                                window_s=self.scene["observe"]["river_window_s"] / 2)
+
+    def write_timeseries(self) -> None:
+        if not self.observe_river:
+            write_csv(self.out / "timeseries.csv", self.columns, self.rows)
+            return
+        rows = [dict(row, regime=label) for row, label in zip(self.rows, self.regimes())]
+        write_csv(self.out / "timeseries.csv", self.columns + ["regime"], rows)
+
     def river_row(self, static_cm, mobile_cm, time_s) -> dict:
         """The river's observables of one sample (NaN where nothing flows to the foot)."""
         dx, nan = self.params.dx_cm, float("nan")
@@ -275,6 +288,7 @@ class _Run:
         return {"river_azimuth_deg": nan if unwrapped is None else float(unwrapped),
                 "omega_rad_s": float(self.tracker.omega_rad_s),
                 "river_share": float(river.river_share(profile, azimuth)),
+                "foot_flux_cm3": float(profile.sum()),
                 "foot_radius_at_river_cm": at_river,
                 "helicoid_jump_cm": float(jump.size_cm), "helicoid_jump_azimuth_deg": float(jump.azimuth_deg)}
 
@@ -297,7 +311,7 @@ class _Run:
                     self.checkpoint()
                     write_json(self.out / "summary.json", self.summary("interrupted"))
                     raise RunInterrupted(SIGNAL_EXIT[stop.signum])
-        write_csv(self.out / "timeseries.csv", self.columns, self.rows)
+        self.write_timeseries()
         summary = self.summary("complete")
         if self.gif:
             from .render import render_run
@@ -306,6 +320,15 @@ class _Run:
         write_json(self.out / "summary.json", summary)
         (self.out / CHECKPOINT).unlink(missing_ok=True)
         return summary
+
+    def river_summary(self) -> dict:
+        labels = self.regimes()
+        radii = regimes.transition_radii([r["time_s"] for r in self.rows], [r["radius_cm"] for r in self.rows],
+                                         labels, window_s=self.scene["observe"]["river_window_s"] / 2)
+        return {"revolutions": self.tracker.revolutions, "direction": self.tracker.direction,
+                "flowing_samples": self.tracker.n_flowing,
+                "regime_shares": {lab: labels.count(lab) / len(labels) for lab in regimes.LABELS},
+                **{f"{k}_cm": v for k, v in radii.items()}}
 
     def summary(self, status: str) -> dict:
         p, balance = self.params, self.engine.mass_balance()
@@ -332,6 +355,5 @@ class _Run:
                 "quanta": balance,
             },
             "final": {k: last[k] for k in ("radius_cm", "apex_height_cm", "mobile_cm3")},
-            **({"river": {"revolutions": self.tracker.revolutions, "direction": self.tracker.direction,
-                          "flowing_samples": self.tracker.n_flowing}} if self.tracker else {}),
+            **({"river": self.river_summary()} if self.tracker else {}),
         }
