@@ -49,7 +49,7 @@ from ca_river.scene import load_scene
 FOOT_CM = 0.04
 
 
-def build_helicoid(p, scene, R0, delta_r, theta_s, crater_r, crater_depth):
+def build_helicoid(p, scene, R0, delta_r, theta_s, crater_r, crater_depth, mirror=False):
     n = p.nx
     c = (n - 1) / 2.0
     ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
@@ -57,6 +57,8 @@ def build_helicoid(p, scene, R0, delta_r, theta_s, crater_r, crater_depth):
     y = (jj - c) * p.dx_cm
     r = np.hypot(x, y)
     th = np.mod(np.arctan2(y, x) - theta_s, 2 * math.pi)
+    if mirror:   # the foot radius rises towards -theta: the step faces the other way, omega < 0 predicted
+        th = np.mod(-(np.arctan2(y, x) - theta_s), 2 * math.pi)
     frac = th / (2 * math.pi)
     rf = R0 + delta_r * frac
     tan0 = math.tan(math.radians(scene["material"]["rest_angle_deg"]))
@@ -116,7 +118,7 @@ def busiest(hist):
     return mean % (2 * math.pi), float(win[b] / tot)
 
 
-def step_azimuth(geo, h_cm, R):
+def step_azimuth(geo, h_cm, R, hand=0):
     rr = 0.6 * R / geo.dx
     prof = bilinear(h_cm, geo.c + rr * np.cos(geo.t360), geo.c + rr * np.sin(geo.t360))
     # least squares h = a + b * phase for each candidate; pick the smallest residual with b > 0
@@ -127,7 +129,11 @@ def step_azimuth(geo, h_cm, R):
     var = ((ph - pm) ** 2).sum(axis=1)
     b = cov / var
     res = ((prof[None, :] - hm - b[:, None] * (ph - pm)) ** 2).sum(axis=1)
-    res = np.where(b > 0, res, np.inf)
+    # hand = +1: only sawtooths rising towards +theta (the imposed helicoid); -1: mirrored; 0: either
+    if hand > 0:
+        res = np.where(b > 0, res, np.inf)
+    elif hand < 0:
+        res = np.where(b < 0, res, np.inf)
     k = int(np.argmin(res))
     return geo.t360[k], b[k] * 2 * math.pi, prof
 
@@ -170,7 +176,7 @@ def run(args):
     delta_r = mat["runout_cm"] if args.delta_r is None else args.delta_r
     theta_s = math.radians(args.theta_s)
     if args.init == "helicoid":
-        st = build_helicoid(p, scene, args.R0, delta_r, theta_s, args.crater_cm, args.crater_depth_cm)
+        st = build_helicoid(p, scene, args.R0, delta_r, theta_s, args.crater_cm, args.crater_depth_cm, args.mirror)
         eng.load_state(st)
         eng.set_counters(int(st["static"].sum(dtype=np.int64)), 0)   # the imposed pile counts as injected
     print(f"# {n}^2 cells, dt {p.dt_s * 1e3:.3f} ms, init {args.init} R0 {args.R0} cm delta_r {delta_r} cm "
@@ -199,13 +205,15 @@ def run(args):
         if k < steps_win // 2:
             break   # a short last window would only add noise
         foot, share = busiest(hist)
-        step, stepq, _ = step_azimuth(geo, h_cm, R)
+        step, stepq, _ = step_azimuth(geo, h_cm, R, args.step_hand)
         if math.isnan(foot):
             s_riv = s_far = float("nan")
         else:
             s_riv = sector_slope(geo, h_cm, R, foot, math.radians(20))
             s_far = sector_slope(geo, h_cm, R, foot + math.pi, math.radians(30))
         w_pred = 2 * args.flux / (R * R * delta_r * tan0) if R > 0 else float("nan")
+        if args.mirror:
+            w_pred = -w_pred
         mob = st["mobile"].sum() / max(1, st["static"].sum() + st["mobile"].sum())
         rows.append((t, R, foot, share, step, stepq, s_riv, s_far, w_pred, mob))
         print(f"{t:6.1f} {R:5.2f} {math.degrees(foot) if not math.isnan(foot) else float('nan'):7.1f} {share:5.2f} "
@@ -233,6 +241,11 @@ def run(args):
         print(f"{name}: net {math.degrees(net):8.1f} deg = {net / (2 * math.pi):+.2f} turns after t > {args.skip_s:g} s; "
               f"omega fit {w_fit:+.4f} rad/s vs predicted mean {pred_angle / (ts[ok][-1] - ts[ok][0] + args.print_s):.4f}; "
               f"omega_law_ratio {ratio:+.2f}; direction consistency {cons:.2f}")
+    # the step's size over time (signed: > 0 rises towards +theta, the unmirrored helicoid)
+    marks = [tm for tm in (2, 6, 10, 16, 20, 30, 40, 50, 60, 80, 100, 120) if tm <= t[-1] + 1e-9]
+    sq = [float(a[np.argmin(np.abs(t - tm)), 5]) for tm in marks]
+    res["stepq"] = dict(zip(marks, sq))
+    print("stepq over time (cm): " + ", ".join(f"{tm:g}s {v:+.3f}" for tm, v in zip(marks, sq)))
     sh = a[skip, 3]
     res["share"] = float(np.nanmedian(sh))
     res["s_riv"] = float(np.nanmedian(a[skip, 6]))
@@ -260,6 +273,9 @@ def main(argv=None):
     ap.add_argument("--print-s", type=float, default=2.0, help="window and print interval (s)")
     ap.add_argument("--sample-s", type=float, default=0.1, help="sampling interval inside a window (s)")
     ap.add_argument("--skip-s", type=float, default=0.0, help="ignore windows before this time in the summary")
+    ap.add_argument("--mirror", action="store_true", help="mirrored helicoid: the foot radius rises towards -theta (omega < 0 predicted)")
+    ap.add_argument("--step-hand", type=int, default=0, choices=(-1, 0, 1),
+                    help="step fit: +1 only sawtooths rising towards +theta (round 1), -1 only mirrored, 0 either (default)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--save", default=None, help="save rows and final state (.npz)")
