@@ -156,6 +156,9 @@ class Engine:
         self.use_noise = p.quenched_noise
         self.use_wall = p.wall is not None
         self.open_edge = p.boundary == "bcii"
+        self.use_spill = p.spill_q16 > 0
+        if self.use_spill:
+            self.spill = ti.field(ti.i32, n + (8,))   # sideways spill shares, sent at zero speed
         if self.use_flight:
             self.flight = ti.field(ti.i32, n)
             self.flight2 = ti.field(ti.i32, n)
@@ -253,6 +256,9 @@ class Engine:
                     vx = ti.i64(self.vel_x[i, j])
                     vy = ti.i64(self.vel_y[i, j])
                     slow = vx * vx + vy * vy <= ti.i64(self.p.stop_speed) * ti.i64(self.p.stop_speed)
+                    thick = False
+                    if ti.static(self.p.thick_quanta > 0):
+                        thick = mc > ti.static(self.p.thick_quanta)
                     if slow and not flying:
                         # a slow layer feels the slope of its own free surface, not of its bed:
                         # a pond whose surface is below Phi1 settles even on a steep bed
@@ -260,20 +266,31 @@ class Engine:
                         stop = s_eff < ti.i64(self.p.stop_slope)
                         if ti.static(self.p.rest_static):
                             # static friction: a layer come to rest stays put on any slope up to its Phi0
-                            if ti.min(s_eff, steepest) <= rest:
+                            # (with rules.thick_cm: thin layers only; a thick one stops only below Phi1)
+                            if ti.min(s_eff, steepest) <= rest and not thick:
                                 stop = True
                         if ti.static(self.p.thin_layer):
                             # h_stop(s) = c (tan Phi0 - s) / (s - tan Phi1), cross-multiplied
-                            if not stop and s_eff < rest:
+                            if not stop and s_eff < rest and not thick:
                                 stop = ti.i64(mc) * (s_eff - ti.i64(self.p.stop_slope)) < \
                                     ti.i64(self.p.h_stop_quanta) * (rest - s_eff)
+                        if ti.static(self.p.pond_r2x4 > 0):
+                            # pond: near the impact point a rolling layer never settles; it stays mobile
+                            # and leaves only over the lowest point of the static rim
+                            di2 = ti.i64(2 * i - ti.static(self.p.pond_ci2))
+                            dj2 = ti.i64(2 * j - ti.static(self.p.pond_cj2))
+                            if di2 * di2 + dj2 * dj2 < ti.static(self.p.pond_r2x4):
+                                stop = False
                         if stop:
                             dep = ti.min(ti.i64(mc), ti.max(capacity, ti.i64(0)))
                             h_new = hc + ti.cast(dep, ti.i32)
                             m_new = mc - ti.cast(dep, ti.i32)
                     if ti.static(self.p.erosion_q16 > 0):
                         # BCRE: a moving layer on a bed steeper than Phi1 lifts part of its bed
-                        if (not slow) and steepest > ti.i64(self.p.stop_slope):
+                        erodes = (not slow) and steepest > ti.i64(self.p.stop_slope)
+                        if ti.static(self.p.thick_quanta > 0):
+                            erodes = erodes and thick     # thin flows deposit, only thick ones dig
+                        if erodes:
                             excess = (steepest - ti.i64(self.p.stop_slope)) * ti.i64(mc) // ti.i64(self.p.stop_slope)
                             ero = excess * ti.i64(self.p.erosion_q16) // 65536
                             # never cut the bed below the Phi1 drop to its steepest neighbour
@@ -303,11 +320,14 @@ class Engine:
             vy_out = 0
             for k in ti.static(range(8)):
                 self.send[i, j, k] = 0
+                if ti.static(self.use_spill):
+                    self.spill[i, j, k] = 0
             if m > 0 and not self._is_wall(i, j):
                 hc = ti.i64(self.static2[i, j] + m)
                 vx = ti.i64(self.vel_x[i, j])
                 vy = ti.i64(self.vel_y[i, j])
                 speed = _isqrt(vx * vx + vy * vy)
+                speed_in = speed
                 # weights: the drop's slope to each neighbour plus the inertia of the layer
                 weight = ti.Vector([ti.i64(0)] * 8)
                 slope = ti.Vector([ti.i64(0)] * 8)
@@ -385,6 +405,35 @@ class Engine:
                         if ti.static(self.open_edge):
                             if not self._inside(i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])):
                                 lost += share
+                    if ti.static(self.use_spill):
+                        # wake recovery: a moving layer spills a share of its mass sideways at zero
+                        # speed, onto the sideways neighbours whose surface is furthest below Phi0
+                        spills = speed_in > ti.i64(self.p.stop_speed)
+                        if ti.static(self.use_flight):
+                            spills = spills and self.flight[i, j] == 0
+                        if ti.static(self.p.thick_quanta > 0):
+                            spills = spills and m > ti.static(self.p.thick_quanta)
+                        if spills:
+                            lw = ti.Vector([ti.i64(0)] * 8)
+                            lw_total = ti.i64(0)
+                            for k in ti.static(range(8)):
+                                ni, nj = i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])
+                                if self._inside(ni, nj) and not self._is_wall(ni, nj):
+                                    al = (vx * ti.static(UNIT8[k][0]) + vy * ti.static(UNIT8[k][1])) // VEL_ONE
+                                    if 2 * ti.abs(al) <= speed_in:
+                                        lw[k] = ti.max(self._rest(ni, nj) - self.surf[ni, nj], ti.i64(0)) >> 8
+                                        lw_total += lw[k]
+                            if lw_total > 0:
+                                main = ti.i64(0)
+                                for k in ti.static(range(8)):
+                                    main += ti.i64(self.send[i, j, k])
+                                r16 = ti.i64(0)
+                                if ti.static(self.p.random):
+                                    r16 = (u >> 12) & 0xFFFF
+                                amt = (ti.i64(m) * ti.static(self.p.spill_q16) + r16) >> 16
+                                amt = ti.min(amt, ti.i64(m) - main)
+                                for k in ti.static(range(8)):
+                                    self.spill[i, j, k] = ti.cast(amt * lw[k] // lw_total, ti.i32)
                     if ti.static(self.open_edge):
                         if lost > 0:
                             self.step_out[None] += ti.i64(lost)
@@ -410,6 +459,8 @@ class Engine:
                 stay = self.mobile2[i, j]
                 for k in ti.static(range(8)):
                     stay -= self.send[i, j, k]
+                    if ti.static(self.use_spill):
+                        stay -= self.spill[i, j, k]
                 mass = ti.i64(stay)
                 mom_x = ti.i64(0)
                 mom_y = ti.i64(0)
@@ -431,6 +482,8 @@ class Engine:
                             mom_y += ti.i64(got) * self.vel2_y[si, sj]
                             if ti.static(self.use_flight):
                                 fly += ti.i64(got) * self.flight2[si, sj]
+                        if ti.static(self.use_spill):
+                            mass += ti.i64(self.spill[si, sj, k])   # spilled grains arrive at rest
                 vx_new = 0
                 vy_new = 0
                 fly_new = 0

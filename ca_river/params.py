@@ -72,6 +72,11 @@ class Params:
     quenched_noise: bool
     flow_exponent: int = 1
     erosion_q16: int = 0              # erosion rate per step, fixed point / 65536
+    pond_r2x4: int = 0                # 4 * (pond radius in cells)^2; 0: no pond rule
+    pond_ci2: int = 0                 # twice the impact point's cell coordinates
+    pond_cj2: int = 0
+    thick_quanta: int = 0             # layers thicker than this settle only below Phi1 (and alone erode); 0: off
+    spill_q16: int = 0                # share of a fast layer's mass spilled sideways per step, / 65536
     # host arrays
     rest_slope_field: np.ndarray | None = field(repr=False, default=None)
     wall: np.ndarray | None = field(repr=False, default=None)
@@ -143,6 +148,7 @@ def make_params(scene: dict) -> Params:
         salt_speed=round(salt_cm_s * vel_per_cm_s), flight_steps=flight,
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=round(rules["erosion"] * 65536),
+        thick_quanta=round(rules["thick_cm"] / q_cm), spill_q16=round(rules["spill"] * 65536),
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
@@ -159,6 +165,9 @@ def make_params(scene: dict) -> Params:
         radius = scene["boundary"]["radius_cm"] / dx
         p.wall = ((ii - centre) ** 2 + (jj - centre) ** 2 > radius * radius).astype(np.int32)
     _make_jet(p, ii, jj, ci, cj, max(src["jet_radius_cm"] / dx, 0.5))
+    if rules["pond_cm"] > 0:
+        p.pond_r2x4 = max(1, round(4 * (rules["pond_cm"] / dx) ** 2))
+        p.pond_ci2, p.pond_cj2 = round(2 * ci), round(2 * cj)
     return p
 
 
