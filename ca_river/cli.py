@@ -44,7 +44,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true")
 
     exp = sub.add_parser("experiment", help="run a named experiment")
-    exp.add_argument("name", choices=("stability",))
+    exp.add_argument("name", choices=("stability", "kinematics"))
     exp.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME)")
     exp.add_argument("--fast", action="store_true", help="leave out the slowest cases")
 
@@ -95,6 +95,20 @@ def _dispatch(args) -> int:
                 print(f"| `{name}` | {default} | {unit} | {meaning} |")
             else:
                 print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
+        return 0
+    if args.command == "experiment" and args.name == "kinematics":
+        from .kinematics import run_kinematics
+
+        out = args.out or Path("runs") / args.name
+        rows = run_kinematics(out, fluxes=(0.25, 0.5) if args.fast else (0.25, 0.5, 1.0),
+                              seeds=(1,) if args.fast else (1, 2), duration_s=120.0 if args.fast else 200.0)
+        for r in rows:
+            print(f"F={r['flux_cm3_s']:g} seed {r['seed']} {r['boundary']}: direction {r['direction']:+d}, "
+                  f"{r['revolutions']:.1f} turns after the river settled at r = {r['onset_radius_cm']:.2f} cm, "
+                  f"omega ~ r^{r['omega_r_exponent']:.2f}, t^{r['omega_t_exponent']:.2f}, "
+                  f"law ratio {r['omega_law_ratio']:.2f} (with delta_r = run-out: {r['omega_law_ratio_runout']:.2f}), "
+                  f"river {r['river_slope_deg']:.1f} vs far {r['far_slope_deg']:.1f} deg")
+        print(f"{out / 'kinematics.csv'}")
         return 0
     if args.command == "experiment":
         from .runner import check_out_dir
