@@ -106,3 +106,24 @@ def test_readme_documents_every_scene_key():
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     missing = [name for name, *_ in describe_keys() if f"`{name}`" not in readme]
     assert not missing
+
+
+def test_an_unwritable_output_folder_is_refused_before_the_run(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    res = run_cli("run", "--out", str(blocker / "run"), "--set", "run.duration_s=0.1", "--quiet")
+    assert res.returncode == 2 and "Traceback" not in res.stderr and "cannot be written" in res.stderr
+    res = run_cli("run", "--out", str(blocker), "--set", "run.duration_s=0.1", "--quiet")
+    assert res.returncode == 2 and "not a folder" in res.stderr
+
+
+def test_a_disk_too_small_for_the_run_is_refused_before_it_starts(tmp_path, monkeypatch):
+    import shutil
+    from collections import namedtuple
+
+    from ca_river.runner import check_disk_space
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10**6, 10**6 - 1000, 1000))
+    with pytest.raises(SceneError, match="MiB free"):
+        check_disk_space(tmp_path, 10**7)
