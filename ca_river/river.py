@@ -85,12 +85,22 @@ def _sector(theta_rad: np.ndarray, bins: int) -> np.ndarray:
     return (theta_rad / (2.0 * np.pi) * bins).astype(np.int64) % bins
 
 
-def _bilinear(field: np.ndarray, pi: np.ndarray, pj: np.ndarray) -> np.ndarray:
-    """Bilinear interpolation of ``field`` at cell coordinates; NaN outside the lattice."""
+def bilinear(field: np.ndarray, pi: np.ndarray, pj: np.ndarray, clip: bool = False) -> np.ndarray:
+    """Bilinear interpolation of ``field`` at cell coordinates.
+
+    Outside the lattice: NaN, or with ``clip`` the value at the nearest edge point.
+
+    Examples
+    --------
+    >>> bilinear(np.array([[0.0, 1.0], [2.0, 3.0]]), np.array([0.5, 9.0]), np.array([0.5, 0.0]), clip=True)
+    array([1.5, 2. ])
+    """
     field = np.asarray(field, dtype=np.float64)
     ni, nj = field.shape
     pi = np.asarray(pi, dtype=np.float64)
     pj = np.asarray(pj, dtype=np.float64)
+    if clip:
+        pi, pj = np.clip(pi, 0, ni - 1), np.clip(pj, 0, nj - 1)
     inside = (pi >= 0) & (pi <= ni - 1) & (pj >= 0) & (pj <= nj - 1)
     i0 = np.clip(np.floor(np.where(inside, pi, 0)), 0, max(ni - 2, 0)).astype(np.int64)
     j0 = np.clip(np.floor(np.where(inside, pj, 0)), 0, max(nj - 2, 0)).astype(np.int64)
@@ -112,7 +122,7 @@ def _ray_angles(bins: int, per_bin: int) -> np.ndarray:
 def _sample(field, dx_cm, centre, theta_rad, r_cm):
     """Heights at azimuths ``theta_rad`` and distances ``r_cm`` from the axis (broadcast)."""
     r = np.asarray(r_cm, dtype=np.float64) / dx_cm
-    return _bilinear(field, centre[0] + r * np.cos(theta_rad), centre[1] + r * np.sin(theta_rad))
+    return bilinear(field, centre[0] + r * np.cos(theta_rad), centre[1] + r * np.sin(theta_rad))
 
 
 def _largest_adjacent_step(values) -> Step:
@@ -521,7 +531,7 @@ def crater_crest(static_cm: np.ndarray, dx_cm: float, centre, bins: int = 72, r_
     theta = _ray_angles(bins, per_bin)[:, :, None]
     r = np.arange(0.0, r_max_cm + 1e-9, dx_cm / 2.0)[None, None, :]
     h = _sample(static_cm, dx_cm, centre, theta, r)
-    h0 = float(_bilinear(static_cm, np.array(centre[0]), np.array(centre[1])))
+    h0 = float(bilinear(static_cm, np.array(centre[0]), np.array(centre[1])))
     top = np.where(np.isfinite(h), h, -np.inf).max(axis=2)
     crest = np.where(np.isfinite(top), np.clip(top - h0, 0.0, None), np.nan)
     return _row_nanmean(crest)

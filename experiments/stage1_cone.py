@@ -35,18 +35,8 @@ import numpy as np
 
 from ca_river.engine import Engine, init_taichi
 from ca_river.params import INV_DIST, STENCIL, VEL_ONE, make_params
+from ca_river.river import bilinear
 from ca_river.scene import load_scene
-
-
-def bilinear(h: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    n0, n1 = h.shape
-    x = np.clip(x, 0, n0 - 1.000001)
-    y = np.clip(y, 0, n1 - 1.000001)
-    i = np.floor(x).astype(int)
-    j = np.floor(y).astype(int)
-    fx, fy = x - i, y - j
-    return (h[i, j] * (1 - fx) * (1 - fy) + h[i + 1, j] * fx * (1 - fy)
-            + h[i, j + 1] * (1 - fx) * fy + h[i + 1, j + 1] * fx * fy)
 
 
 def footprint(h_cm: np.ndarray, ci: float, cj: float, dx: float, foot_cm: float,
@@ -60,7 +50,7 @@ def footprint(h_cm: np.ndarray, ci: float, cj: float, dx: float, foot_cm: float,
         vals = []
         for r_ in range(rays_per_bin):
             th = 2 * math.pi * (b + (r_ + 0.5) / rays_per_bin) / bins
-            prof = bilinear(h_cm, ci + rs * math.cos(th), cj + rs * math.sin(th))
+            prof = bilinear(h_cm, ci + rs * math.cos(th), cj + rs * math.sin(th), clip=True)
             below = np.nonzero(prof < foot_cm)[0]
             if len(below) == 0:
                 vals.append(rs[-1]); continue

@@ -44,6 +44,7 @@ import numpy as np
 
 from ca_river.engine import Engine, init_taichi
 from ca_river.params import make_params
+from ca_river.river import bilinear
 from ca_river.scene import load_scene
 
 FOOT_CM = 0.04
@@ -70,17 +71,6 @@ def build_helicoid(p, scene, R0, delta_r, theta_s, crater_r, crater_depth, mirro
     q = np.rint(h / p.q_cm).astype(np.int64)
     z = np.zeros((n, n), dtype=np.int32)
     return {"static": q.astype(np.int32), "mobile": z, "vel_x": z.copy(), "vel_y": z.copy()}
-
-
-def bilinear(h, x, y):
-    n0, n1 = h.shape
-    x = np.clip(x, 0, n0 - 1.000001)
-    y = np.clip(y, 0, n1 - 1.000001)
-    i = np.floor(x).astype(int)
-    j = np.floor(y).astype(int)
-    fx, fy = x - i, y - j
-    return (h[i, j] * (1 - fx) * (1 - fy) + h[i + 1, j] * fx * (1 - fy)
-            + h[i, j + 1] * (1 - fx) * fy + h[i + 1, j + 1] * fx * fy)
 
 
 class Geometry:
@@ -120,7 +110,7 @@ def busiest(hist):
 
 def step_azimuth(geo, h_cm, R, hand=0):
     rr = 0.6 * R / geo.dx
-    prof = bilinear(h_cm, geo.c + rr * np.cos(geo.t360), geo.c + rr * np.sin(geo.t360))
+    prof = bilinear(h_cm, geo.c + rr * np.cos(geo.t360), geo.c + rr * np.sin(geo.t360), clip=True)
     # least squares h = a + b * phase for each candidate; pick the smallest residual with b > 0
     ph = geo.phase
     pm = ph.mean(axis=1, keepdims=True)
