@@ -81,7 +81,8 @@ def test_scene_compiles_only_what_it_enables():
 
 
 @pytest.mark.parametrize("boundary", [["boundary.kind=bcii"], ["boundary.kind=bci", "boundary.radius_cm=2"],
-                                      ["boundary.kind=box"]])
+                                      ["boundary.kind=box"],
+                                      ["rules.preset=river", "rules.spill=0.005", "rules.pond_cm=0.5"]])
 def test_skipping_frozen_blocks_changes_no_bit(boundary):
     # a pile on a table wider than it, so that many blocks sleep; pour, then let it settle
     sets = ["lattice.size_cm=6", "source.flux_cm3_s=1.0", "source.pour_s=5"] + boundary
