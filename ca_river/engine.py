@@ -42,7 +42,7 @@ block masks only with skipping.
 import numpy as np
 import taichi as ti
 
-from .params import AWAKE_HALO, BLOCK, INV_DIST, NEIGH8, STENCIL, UNIT8, Params, VEL_ONE
+from .params import AWAKE_HALO, BLOCK, INV_DIST, NEIGH8, STENCIL, UNIT8, Params, VEL_ONE, seed_key
 
 _INITIALISED: dict = {}
 
@@ -115,11 +115,6 @@ def _sdiv(a, b):
     if a < 0:
         q = -((-a) // b)
     return q
-
-
-def seed_key(seed: int) -> int:
-    """The 32-bit key the hash mixes with step and cell (host side)."""
-    return (seed * 0x9E3779B9 + 0x632BE5AB) & 0xFFFFFFFF
 
 
 @ti.data_oriented

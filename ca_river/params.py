@@ -38,6 +38,17 @@ AWAKE_HALO = 3
 INV_DIST = [round(SLOPE_ONE / math.hypot(di, dj)) for di, dj in STENCIL]
 
 
+def seed_key(seed: int) -> int:
+    """The 32-bit key the counter hash mixes with step and cell (shared by engine and reference).
+
+    Examples
+    --------
+    >>> seed_key(1)
+    23289700
+    """
+    return (int(seed) * 0x9E3779B9 + 0x632BE5AB) & 0xFFFFFFFF
+
+
 @dataclass
 class Params:
     """Integer constants of one scene's rules, plus the physical scales behind them."""

@@ -31,27 +31,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import INV_DIST, NEIGH8, STENCIL, UNIT8, VEL_ONE, Params
+from .params import INV_DIST, NEIGH8, STENCIL, UNIT8, VEL_ONE, Params, seed_key
 
 #: Padding of the lattice copies: the 16-neighbour stencil reaches two cells.
 _PAD = 2
 _I32 = np.iinfo(np.int32)
-
-
-def seed_key(seed: int) -> int:
-    """The 32-bit key the hash mixes with step and cell (the engine's ``seed_key``).
-
-    Parameters
-    ----------
-    seed : int
-        The scene's ``run.seed``.
-
-    Returns
-    -------
-    int
-        ``(seed * 0x9E3779B9 + 0x632BE5AB) mod 2**32``.
-    """
-    return (int(seed) * 0x9E3779B9 + 0x632BE5AB) & 0xFFFFFFFF
 
 
 def _mix32(x: np.ndarray) -> np.ndarray:

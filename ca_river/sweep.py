@@ -40,6 +40,7 @@ from typing import Any
 
 from .errors import SceneError
 from .io import atomic_write_text, write_csv, write_json
+from .runner import read_status
 from .scene import _toml_value, check_value, dumps_scene, load_scene, read_toml
 
 #: Numbers of a run's summary.json copied into results.csv.
@@ -112,13 +113,6 @@ def _run_point(scene_file: str, run_dir: str, threads: int, resume: bool) -> int
     return subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE).returncode
 
 
-def _status(run_dir: Path) -> str | None:
-    try:
-        return json.loads((run_dir / "summary.json").read_text()).get("status")
-    except (OSError, ValueError, AttributeError):
-        return None
-
-
 def _row(sweep: Sweep, point: dict, run_dir: Path) -> dict:
     row = {k: point[k] for k in sweep.keys}
     row["run_dir"] = str(run_dir)
@@ -153,7 +147,7 @@ def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", workers: int 
     for index, point in enumerate(points):
         run_dir = out / "runs" / f"{index:04d}"
         scene_file = out / "points" / f"{index:04d}.toml"
-        status = _status(run_dir)
+        status = read_status(run_dir)
         if resume and status == "complete":
             rows[index] = _row(sweep, point, run_dir)
             continue

@@ -3,13 +3,12 @@ import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
 from ca_river.engine import Engine, init_taichi  # noqa: E402
-from ca_river.params import INV_DIST, STENCIL, make_params  # noqa: E402
+from ca_river.params import make_params  # noqa: E402
 from ca_river.scene import load_scene  # noqa: E402
 
 #: A small, fast scene: 3 cm of table at 1 mm cells.
@@ -30,27 +29,6 @@ def build(sets, scene="bcii"):
 
 def steps_for(engine, seconds):
     return int(round(seconds / engine.p.dt_s))
-
-
-def static_slope_excess(engine):
-    """Largest (drop * 1/d - own Phi0) over the 16-neighbour stencil; <= 0 when stable."""
-    p = engine.p
-    h = engine.state()["static"].astype(np.int64)
-    rest = p.rest_slope_field if p.rest_slope_field is not None else np.full(h.shape, p.rest_slope)
-    wall = p.wall if p.wall is not None else np.zeros(h.shape, dtype=bool)
-    pad = 2
-    big = np.full((h.shape[0] + 2 * pad, h.shape[1] + 2 * pad), -1, dtype=np.int64)
-    big[pad:-pad, pad:-pad] = np.where(wall, -1, h)
-    worst = np.iinfo(np.int64).min
-    for (di, dj), inv in zip(STENCIL, INV_DIST):
-        nb = big[pad + di:pad + di + h.shape[0], pad + dj:pad + dj + h.shape[1]]
-        if p.boundary == "bcii":
-            outside = nb < 0
-            nb = np.where(outside & (np.pad(wall, pad)[pad + di:pad + di + h.shape[0], pad + dj:pad + dj + h.shape[1]] == 0), 0, nb)
-        valid = (nb >= 0) & (wall == 0)
-        excess = np.where(valid, (h - nb) * inv - rest, np.iinfo(np.int64).min)
-        worst = max(worst, int(excess.max()))
-    return worst
 
 
 def run_cli(*args, cwd=None, timeout=300):

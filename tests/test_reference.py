@@ -8,8 +8,7 @@ after every step. On a mismatch the message names the first pass whose scratch d
 import numpy as np
 import pytest
 
-from ca_river.engine import seed_key as engine_seed_key
-from ca_river.reference import ReferenceStepper, isqrt, seed_key
+from ca_river.reference import ReferenceStepper, isqrt
 from conftest import build
 
 BASE = ["lattice.size_cm=2.4", "source.flux_cm3_s=0.8"]
@@ -123,9 +122,7 @@ def test_reference_matches_engine_from_a_random_state(sets):
         assert ref.counters()[1] > out_before, "mass should have left the open table"
 
 
-def test_helpers_match_the_engine():
-    for seed in (0, 1, 3, 2**31 - 1):
-        assert seed_key(seed) == engine_seed_key(seed)
+def test_isqrt_is_exact():
     x = np.array([0, 1, 2, 3, 4, 15, 16, 17, 10**12, 10**18 - 1, 10**18, 2**62, -5], dtype=np.int64)
     r = isqrt(x)
     assert r[-1] == 0

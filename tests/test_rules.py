@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from ca_river.params import VEL_ONE
-from conftest import SMALL, build, static_slope_excess, steps_for
+from ca_river.stability import max_static_slope
+from conftest import SMALL, build, steps_for
 
 
 def test_no_static_slope_above_rest_angle_after_relaxing():
@@ -14,7 +15,8 @@ def test_no_static_slope_above_rest_angle_after_relaxing():
     eng.advance(steps_for(eng, 3.0))
     st = eng.state()
     assert st["mobile"].sum() == 0, "the pile should have come to rest"
-    assert static_slope_excess(eng) <= 0
+    _, cells_above_rest = max_static_slope(eng)
+    assert cells_above_rest == 0
 
 
 def test_mass_released_on_the_floor_stops_within_the_runout():
