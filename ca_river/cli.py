@@ -44,9 +44,19 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true")
 
     exp = sub.add_parser("experiment", help="run a named experiment")
-    exp.add_argument("name", choices=("stability", "kinematics"))
+    exp.add_argument("name", choices=("stability", "kinematics", "hele-shaw"))
     exp.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME)")
     exp.add_argument("--fast", action="store_true", help="leave out the slowest cases")
+    exp.add_argument("--executor", choices=("local", "dask"), default="local", help="sweep executor (hele-shaw)")
+    exp.add_argument("--workers", type=int, default=None, help="sweep points run at once (hele-shaw)")
+    exp.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing dask scheduler (hele-shaw)")
+    exp.add_argument("--resume", action="store_true", help="continue an interrupted sweep (hele-shaw)")
+    exp.add_argument("--fluxes", default=None, help="hele-shaw: fluxes F in cm^3/s, comma-separated (default 0.125,0.25,0.5)")
+    exp.add_argument("--gaps", default=None, help="hele-shaw: plate gaps w in cm, comma-separated (default 0.4,0.8,1.2)")
+    exp.add_argument("--seeds", default=None, help="hele-shaw: seeds, comma-separated (default 1,2)")
+    exp.add_argument("--duration", type=float, default=None, help="hele-shaw: simulated seconds per heap (default 300)")
+    exp.add_argument("--phase-diagram", type=Path, default=None, metavar="CSV",
+                     help="hele-shaw: a phase_diagram.csv whose r2 and r3 lines are overlaid")
 
     sub.add_parser("scenes", help="list the built-in scenes")
     keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
@@ -110,6 +120,8 @@ def _dispatch(args) -> int:
                   f"river {r['river_slope_deg']:.1f} vs far {r['far_slope_deg']:.1f} deg")
         print(f"{out / 'kinematics.csv'}")
         return 0
+    if args.command == "experiment" and args.name == "hele-shaw":
+        return _hele_shaw(args)
     if args.command == "experiment":
         from .runner import check_out_dir
         from .stability import run_stability
@@ -175,6 +187,30 @@ def _dispatch(args) -> int:
     print(f"{out}: {summary['steps']} steps, {summary['sim_time_s']:.1f} s simulated in {summary['wall_s']:.1f} s on {summary['arch']}; "
           f"radius {summary['final']['radius_cm']:.2f} cm; mass injected {mass['injected_cm3']:.3f} cm^3, "
           f"on lattice {mass['on_lattice_cm3']:.3f}, outflow {mass['outflow_cm3']:.3f}, residual {mass['residual_cm3']:g}")
+    return 0
+
+
+def _hele_shaw(args) -> int:
+    from .hele_shaw_experiment import parse_list, run_hele_shaw
+
+    out = args.out or Path("runs") / "hele-shaw"
+    fast = args.fast
+    fluxes = parse_list(args.fluxes, "--fluxes") if args.fluxes else ((0.25, 1.0) if fast else (0.125, 0.25, 0.5))
+    gaps = parse_list(args.gaps, "--gaps") if args.gaps else ((0.4, 1.2) if fast else (0.4, 0.8, 1.2))
+    seeds = parse_list(args.seeds, "--seeds", int) if args.seeds else ((1,) if fast else (1, 2))
+    duration = args.duration if args.duration is not None else (20.0 if fast else 300.0)
+    if duration <= 0:
+        raise SceneError(f"--duration must be positive, not {duration:g}.")
+    if args.workers is not None and args.workers < 1:
+        raise SceneError(f"--workers must be at least 1, not {args.workers}.")
+    rows = run_hele_shaw(out, fluxes=fluxes, gaps=gaps, seeds=seeds, duration_s=duration,
+                         size_cm=8.0 if fast else 22.0, executor=args.executor, workers=args.workers,
+                         scheduler=args.scheduler, resume=args.resume, phase_diagram=args.phase_diagram,
+                         progress=not args.fast)
+    for r in rows:
+        x = f"x_ci = {r['x_ci_cm']:.2f} cm" if r["x_ci_cm"] != "" else "no transition"
+        print(f"w = {r['gap_cm']:g} cm, F = {r['flux_cm3_s']:g} cm^3/s, seed {r['seed']}: {x}")
+    print(out / "hele_shaw.csv")
     return 0
 
 

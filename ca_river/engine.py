@@ -155,6 +155,10 @@ class Engine:
         self.use_noise = p.quenched_noise
         self.use_wall = p.wall is not None
         self.open_edge = p.boundary == "bcii"
+        # hele_shaw: only the far end (x beyond the lattice, between the plates) is open
+        self.open_far_end = p.boundary == "hele_shaw"
+        self.counts_outflow = self.open_edge or self.open_far_end
+        self.use_wall_friction = p.wall_friction_slope > 0
         self.use_spill = p.spill_q16 > 0
         if self.use_spill:
             self.spill = ti.field(ti.i32, n + (8,))   # sideways spill shares, sent at zero speed
@@ -199,7 +203,9 @@ class Engine:
         """A cell mass cannot enter: a cylinder wall, or off the lattice on a closed boundary."""
         blocked = False
         if not self._inside(i, j):
-            if ti.static(not self.open_edge):
+            if ti.static(self.open_far_end):
+                blocked = not (i >= self.p.nx and 0 <= j < self.p.ny)
+            elif ti.static(not self.open_edge):
                 blocked = True
         else:
             if ti.static(self.use_wall):
@@ -410,6 +416,10 @@ class Engine:
                             speed -= _sdiv(mu * ti.i64(self.p.gravity_gain), ti.i64(1) << 32)
                         else:
                             speed -= ti.i64(self.p.friction)
+                        if ti.static(self.use_wall_friction):
+                            # the glass plates brake a layer m thick in a gap w by mu_w m / w
+                            mu_w = ti.i64(self.p.wall_friction_slope) * ti.i64(m) // ti.static(self.p.gap_quanta)
+                            speed -= _sdiv(mu_w * ti.i64(self.p.gravity_gain), ti.i64(1) << 32)
                     speed = ti.min(ti.max(speed, ti.i64(0)), ti.i64(self.p.vmax))
                     if along_slope > self._rest(i, j) and speed < ti.i64(self.p.stop_speed):
                         # no static friction holds a surface steeper than Phi0: the layer starts
@@ -436,7 +446,8 @@ class Engine:
                             # each share floored on its own: mirror-symmetric, for the symmetry tests
                             share = ti.cast(mm * ((weight[k] * recip) >> 32) // (ti.i64(VEL_ONE) << 16), ti.i32)
                         self.send[i, j, k] = share
-                        if ti.static(self.open_edge):
+                        if ti.static(self.counts_outflow):
+                            # walls get no share, so what leaves the lattice leaves by an open edge
                             if not self._inside(i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])):
                                 lost += share
                     if ti.static(self.use_spill):
@@ -468,7 +479,7 @@ class Engine:
                                 amt = ti.min(amt, ti.i64(m) - main)
                                 for k in ti.static(range(8)):
                                     self.spill[i, j, k] = ti.cast(amt * lw[k] // lw_total, ti.i32)
-                    if ti.static(self.open_edge):
+                    if ti.static(self.counts_outflow):
                         if lost > 0:
                             self.step_out[None] += ti.i64(lost)
                     # the layer keeps moving along its mean outflow direction

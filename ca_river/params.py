@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .scene import lattice_shape
+
 GRAVITY_CM_S2 = 981.0
 VEL_ONE = 1 << 12          # velocity fixed point: units per (cell / step)
 SLOPE_ONE = 1 << 16        # slope fixed point: units per (quantum / cell)
@@ -93,6 +95,8 @@ class Params:
     pond_cj2: int = 0
     thick_quanta: int = 0             # layers thicker than this settle only below Phi1 (and alone erode); 0: off
     spill_q16: int = 0                # share of a fast layer's mass spilled sideways per step, / 65536
+    wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
+    gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
     # host arrays
     rest_slope_field: np.ndarray | None = field(repr=False, default=None)
     wall: np.ndarray | None = field(repr=False, default=None)
@@ -131,7 +135,7 @@ def make_params(scene: dict) -> Params:
     """
     lat, src, mat, rules, num = (scene[s] for s in ("lattice", "source", "material", "rules", "numerics"))
     dx = lat["dx_cm"]
-    n = round(lat["size_cm"] / dx)
+    nx, ny = lattice_shape(scene)
     qpc = num["quanta_per_cell"]
     q_cm = dx / qpc
     phi0, phi1 = mat["rest_angle_deg"], mat["stop_angle_deg"]
@@ -151,7 +155,7 @@ def make_params(scene: dict) -> Params:
     flight = round(mat["saltation_cm"] / salt_cm_s / dt) if salt_on else 0
 
     p = Params(
-        nx=n, ny=n, dx_cm=dx, q_cm=q_cm, dt_s=dt, quanta_volume_cm3=qvol,
+        nx=nx, ny=ny, dx_cm=dx, q_cm=q_cm, dt_s=dt, quanta_volume_cm3=qvol,
         inject_rate=src["flux_cm3_s"] * dt / qvol, pour_steps=pour_steps,
         seed=scene["run"]["seed"], boundary=scene["boundary"]["kind"],
         rest_slope=tan_slope(phi0, qpc), stop_slope=tan_slope(phi1, qpc),
@@ -171,17 +175,27 @@ def make_params(scene: dict) -> Params:
     )
     if p.quenched_noise:
         rng = np.random.default_rng([p.seed, 0x5EED])
-        phi = phi0 + rng.uniform(-1.0, 1.0, size=(n, n)) * rules["quenched_noise_deg"]
+        phi = phi0 + rng.uniform(-1.0, 1.0, size=(nx, ny)) * rules["quenched_noise_deg"]
         phi = np.clip(phi, phi1, 89.0)
         p.rest_slope_field = np.rint(np.tan(np.radians(phi)) * qpc * SLOPE_ONE).astype(np.int64)
-    centre = (n - 1) / 2.0
-    ci = centre + src["x_cm"] / dx
-    cj = centre + src["y_cm"] / dx
-    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    if p.boundary == "bci":
-        radius = scene["boundary"]["radius_cm"] / dx
-        p.wall = ((ii - centre) ** 2 + (jj - centre) ** 2 > radius * radius).astype(np.int32)
-    _make_jet(p, ii, jj, ci, cj, max(src["jet_radius_cm"] / dx, 0.5))
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    if p.boundary == "hele_shaw":
+        # the pour line spans the gap (the paper's sliding window of width w); x from the side wall
+        ci, cj = scene["boundary"]["pour_at_cm"] / dx - 0.5, (ny - 1) / 2.0
+        _make_jet(p, ii, np.full_like(jj, round(cj)), ci, round(cj), max(src["jet_radius_cm"] / dx, 0.5))
+        mu_w = scene["boundary"]["wall_friction"]
+        if mu_w > 0:
+            # the plates' friction mu_w m / w in slope units: m in quanta, w = ny cells of qpc quanta
+            p.wall_friction_slope = tan_slope(math.degrees(math.atan(mu_w)), qpc)
+            p.gap_quanta = ny * qpc
+    else:
+        centre = (nx - 1) / 2.0
+        ci = centre + src["x_cm"] / dx
+        cj = centre + src["y_cm"] / dx
+        if p.boundary == "bci":
+            radius = scene["boundary"]["radius_cm"] / dx
+            p.wall = ((ii - centre) ** 2 + (jj - centre) ** 2 > radius * radius).astype(np.int32)
+        _make_jet(p, ii, jj, ci, cj, max(src["jet_radius_cm"] / dx, 0.5))
     if rules["pond_cm"] > 0:
         p.pond_r2x4 = max(1, round(4 * (rules["pond_cm"] / dx) ** 2))
         p.pond_ci2, p.pond_cj2 = round(2 * ci), round(2 * cj)

@@ -13,7 +13,7 @@ integers is floor division like Taichi's; :func:`_sdiv` rounds towards zero like
 kernel's ``_sdiv``. Each optional rule term honours the scene's flag exactly as the
 kernel's ``ti.static`` branches do (``random``, ``directional``, ``thin_layer``,
 ``thin_friction``, ``rest_static``, saltation, quenched noise, the cylinder wall, the
-open or closed edge). Nothing here imports Taichi.
+open or closed edge, the Hele-Shaw cell's open far end and side-wall friction). Nothing here imports Taichi.
 
 Examples
 --------
@@ -134,11 +134,14 @@ class ReferenceStepper:
         self.use_noise = bool(p.quenched_noise)
         self.use_wall = p.wall is not None
         self.open_edge = p.boundary == "bcii"
+        self.counts_outflow = self.open_edge or p.boundary == "hele_shaw"
         self.key = seed_key(p.seed)
         # cell classification, padded so that neighbour k of every cell is one slice away
         self.own_wall = (np.asarray(p.wall) != 0) if self.use_wall else np.zeros(shape, dtype=bool)
         pad = ((_PAD, _PAD), (_PAD, _PAD))
         self._blocked = np.pad(self.own_wall, pad, constant_values=not self.open_edge)
+        if p.boundary == "hele_shaw":   # only the far end, between the plates, is open
+            self._blocked[_PAD + p.nx:, _PAD:_PAD + p.ny] = False
         self._outside = np.pad(np.zeros(shape, dtype=bool), pad, constant_values=True)
         if self.use_noise:
             self.rest = np.asarray(p.rest_slope_field, dtype=np.int64)
@@ -311,6 +314,8 @@ class ReferenceStepper:
             brake = _sdiv(mu * p.gravity_gain, 1 << 32)
         else:
             brake = p.friction
+        if p.wall_friction_slope > 0:   # the glass plates: mu_w m / w
+            brake = brake + _sdiv(p.wall_friction_slope * m2 // p.gap_quanta * p.gravity_gain, 1 << 32)
         speed = np.where(flying, speed, speed - brake)
         speed = np.minimum(np.maximum(speed, 0), p.vmax)
         # no static friction holds a surface steeper than Phi0: the layer starts to roll
@@ -331,7 +336,7 @@ class ReferenceStepper:
             for w in weights:
                 shares.append(np.where(go, mm * ((w * recip) >> 32) // (VEL_ONE << 16), 0))
         step_out = 0
-        if self.open_edge:
+        if self.counts_outflow:
             lost = np.zeros(self.shape, dtype=np.int64)
             for (di, dj), share in zip(NEIGH8, shares):
                 lost += np.where(self._nb(self._outside, di, dj), share, 0)

@@ -17,7 +17,7 @@ from . import __version__
 from .errors import SceneError
 from .io import atomic_write_text, read_npz, write_csv, write_json, write_npz
 from .observables import apex_height_cm, footprint_radius_cm
-from . import regimes, river
+from . import hele_shaw, regimes, river
 from .params import make_params
 from .river import RiverTracker
 from .scene import dumps_scene
@@ -26,6 +26,8 @@ TIMESERIES_COLUMNS = ["time_s", "mass_cm3", "mobile_cm3", "radius_cm", "apex_hei
                       "injected_cm3", "outflow_cm3"]
 RIVER_COLUMNS = ["river_azimuth_deg", "omega_rad_s", "river_share", "foot_flux_cm3", "foot_radius_at_river_cm",
                  "helicoid_jump_cm", "helicoid_jump_azimuth_deg"]
+#: Columns of a Hele-Shaw cell (boundary.kind = hele_shaw), where radius_cm is the heap's length on the base.
+HELE_SHAW_COLUMNS = ["foot_x_cm", "flow_reach_cm", "stopup_front"]
 
 
 def check_out_dir(out: Path, force: bool = False, resume: bool = False) -> None:
@@ -160,7 +162,8 @@ def run_scene(scene: dict, out: Path, *, arch: str = "cpu", threads: int | None 
     out = Path(out)
     check_out_dir(out, force=force)
     # a forced restart must not leave the old run's files among the new ones
-    stale = [out / CHECKPOINT, out / "summary.json", out / "timeseries.csv", out / "pile.gif"]
+    stale = [out / CHECKPOINT, out / "summary.json", out / "timeseries.csv", out / "pile.gif",
+             out / "spatiotemporal.npz", out / "spatiotemporal.png"]
     stale += list((out / "snapshots").glob("snap_*.npz")) + list((out / "frames").glob("frame_*.png"))
     for path in stale:
         path.unlink(missing_ok=True)
@@ -205,8 +208,12 @@ class _Run:
         self.engine = Engine(params)
         self.rows: list[dict] = []
         self.step = 0
-        self.observe_river = scene["observe"]["river"]
-        self.columns = TIMESERIES_COLUMNS + (RIVER_COLUMNS if self.observe_river else [])
+        self.hele_shaw = scene["boundary"]["kind"] == "hele_shaw"
+        # the river's observables need a pile with a centre: a Hele-Shaw cell has its own
+        self.observe_river = scene["observe"]["river"] and not self.hele_shaw
+        self.columns = TIMESERIES_COLUMNS + (RIVER_COLUMNS if self.observe_river else []) + \
+            (HELE_SHAW_COLUMNS if self.hele_shaw else [])
+        self.profiles: list[np.ndarray] = []   # hele_shaw: the gap-mean surface h + m of every sample (cm)
         self.centre = ((params.nx - 1) / 2 + scene["source"]["x_cm"] / params.dx_cm,
                        (params.ny - 1) / 2 + scene["source"]["y_cm"] / params.dx_cm)
         self.tracker = RiverTracker(window_s=scene["observe"]["river_window_s"]) if self.observe_river else None
@@ -222,6 +229,7 @@ class _Run:
         write_npz(self.out / CHECKPOINT, step=np.int64(self.step), injected=np.int64(injected),
                   outflow=np.int64(outflow), rows=table.reshape(-1, len(self.columns)),
                   scene_toml=np.array(self.scene_text), tracker=np.array(tracker),
+                  profiles=np.array(self.profiles, dtype=np.float64).reshape(len(self.profiles), -1),
                   wall_s=np.float64(self.wall_before + time.perf_counter() - self.wall0),
                   **{f"state_{k}": v for k, v in state.items()})
 
@@ -233,6 +241,7 @@ class _Run:
         self.step = int(ckpt["step"])
         self.engine.step_count = self.step
         self.rows = [dict(zip(self.columns, map(float, r))) for r in ckpt["rows"]]
+        self.profiles = list(ckpt["profiles"]) if "profiles" in ckpt else []
         if self.tracker:
             self.tracker = RiverTracker.from_state(json.loads(str(ckpt["tracker"])))
         self.wall_before = float(ckpt["wall_s"])
@@ -249,13 +258,16 @@ class _Run:
                 "time_s": step * p.dt_s,
                 "mass_cm3": p.quanta_to_cm3(on_q),
                 "mobile_cm3": p.quanta_to_cm3(mobile_q),
-                "radius_cm": footprint_radius_cm(static_cm, p.dx_cm),
+                "radius_cm": (hele_shaw.heap_length_cm(static_cm, p.dx_cm) if self.hele_shaw
+                              else footprint_radius_cm(static_cm, p.dx_cm)),
                 "apex_height_cm": apex_height_cm(static_cm),
                 "injected_cm3": p.quanta_to_cm3(injected),
                 "outflow_cm3": p.quanta_to_cm3(outflow),
             })
             if self.observe_river:
                 self.rows[-1].update(self.river_row(static_cm, st["mobile"] * p.q_cm, step * p.dt_s))
+            if self.hele_shaw:
+                self.rows[-1].update(self.hele_shaw_row(static_cm, st["mobile"] * p.q_cm))
         if step % self.snap_steps == 0 or step == self.total_steps:
             write_npz(self.out / "snapshots" / f"snap_{step:09d}.npz", static_cm=static_cm.astype(np.float32),
                       mobile_cm=(st["mobile"] * p.q_cm).astype(np.float32),
@@ -292,6 +304,51 @@ class _Run:
                 "foot_radius_at_river_cm": at_river,
                 "helicoid_jump_cm": float(jump.size_cm), "helicoid_jump_azimuth_deg": float(jump.azimuth_deg)}
 
+    def hele_shaw_row(self, static_cm, mobile_cm) -> dict:
+        """The heap's foot on the reading line, the flow's reach and the stop-up flag of one sample."""
+        dx, line = self.params.dx_cm, self.scene["observe"]["line_height_cm"]
+        mobile = hele_shaw.gap_profile_cm(mobile_cm)
+        surface = hele_shaw.gap_profile_cm(static_cm) + mobile
+        self.profiles.append(surface)
+        reach = hele_shaw.flow_reach_cm(mobile, dx)
+        foot = hele_shaw.foot_position_cm(surface, dx, line)
+        before = self.rows[-2]["flow_reach_cm"] if len(self.rows) > 1 else 0.0
+        toe = hele_shaw.heap_length_cm(static_cm, dx)
+        return {"foot_x_cm": foot, "flow_reach_cm": reach,
+                "stopup_front": float(hele_shaw.stopup_front(before, reach, toe, mobile, dx))}
+
+    def hele_shaw_summary(self) -> dict:
+        """x_ci from the foot's motion, and the stop-up fronts' share before and after it."""
+        # once the heap spills over the open end its foot cannot advance: those samples say nothing
+        spilling = np.array([r["outflow_cm3"] > 0 for r in self.rows])
+        keep = slice(0, int(np.argmax(spilling)) if spilling.any() else len(self.rows))
+        t = np.array([r["time_s"] for r in self.rows])[keep]
+        foot = np.array([r["foot_x_cm"] for r in self.rows])[keep]
+        fronts = np.array([r["stopup_front"] for r in self.rows])[keep]
+        bnd = self.scene["boundary"]
+        res = hele_shaw.critical_length(t, foot, self.scene["observe"]["ladder_window_s"],
+                                        ignore_below_cm=bnd["pour_at_cm"] + self.scene["source"]["jet_radius_cm"])
+        after = t >= res["t_ci_s"] if math.isfinite(res["t_ci_s"]) else np.zeros(len(t), bool)
+        share = lambda sel: float(fronts[sel].mean()) if sel.any() else float("nan")  # noqa: E731
+        return {"x_ci_cm": res["x_ci_cm"], "t_ci_s": res["t_ci_s"], "gap_cm": bnd["gap_cm"],
+                "stall_share_before": res["stall_share_before"], "stall_share_after": res["stall_share_after"],
+                "stopup_share_before": share(~after), "stopup_share_after": share(after),
+                "final_foot_x_cm": float(self.rows[-1]["foot_x_cm"]), "reached_open_end": bool(spilling.any())}
+
+    def write_hele_shaw(self, summary: dict) -> None:
+        """spatiotemporal.npz (the gap-mean surface at every sample) and its picture, the paper's Fig. 9."""
+        p = self.params
+        t = np.array([r["time_s"] for r in self.rows])
+        x = (np.arange(p.nx) + 0.5) * p.dx_cm
+        surface = np.array(self.profiles)
+        write_npz(self.out / "spatiotemporal.npz", time_s=t, x_cm=x, surface_cm=surface.astype(np.float32),
+                  line_height_cm=np.float64(self.scene["observe"]["line_height_cm"]))
+        hs = summary["hele_shaw"]
+        title = (f"w = {hs['gap_cm']:g} cm, F = {self.scene['source']['flux_cm3_s']:g} cm$^3$/s: "
+                 + (f"x_ci = {hs['x_ci_cm']:.1f} cm" if math.isfinite(hs["x_ci_cm"]) else "no transition"))
+        hele_shaw.plot_spatiotemporal(self.out / "spatiotemporal.png", t, x, surface,
+                                      self.scene["observe"]["line_height_cm"], hs["t_ci_s"], title)
+
     # -- the loop ---------------------------------------------------------------------
     def execute(self) -> dict:
         if self.step == 0:
@@ -313,6 +370,8 @@ class _Run:
                     raise RunInterrupted(SIGNAL_EXIT[stop.signum])
         self.write_timeseries()
         summary = self.summary("complete")
+        if self.hele_shaw:
+            self.write_hele_shaw(summary)
         if self.gif:
             from .render import render_run
 
@@ -356,4 +415,5 @@ class _Run:
             },
             "final": {k: last[k] for k in ("radius_cm", "apex_height_cm", "mobile_cm3")},
             **({"river": self.river_summary()} if self.tracker else {}),
+            **({"hele_shaw": self.hele_shaw_summary()} if self.hele_shaw else {}),
         }

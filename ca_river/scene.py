@@ -75,8 +75,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain)", 0.0, 1e3),
     },
     "boundary": {
-        "kind": Key("bcii", str, "-", "bcii: open table; bci: closed cylinder; box: closed square", choices=("bcii", "bci", "box")),
+        "kind": Key("bcii", str, "-", "bcii: open table; bci: closed cylinder; box: closed square; hele_shaw: a quasi-2D cell (a flat base lattice.size_cm long, a vertical side wall at x = 0, two glass plates boundary.gap_cm apart, the far end open)", choices=("bcii", "bci", "box", "hele_shaw")),
         "radius_cm": Key(5.0, float, "cm", "cylinder radius (bci only)", 0.0, 1e4, lo_open=True),
+        "gap_cm": Key(0.4, float, "cm", "distance w between the glass plates (hele_shaw only); the lattice resolves it with gap_cm / dx_cm cells", 0.0, 100.0, lo_open=True),
+        "pour_at_cm": Key(0.5, float, "cm", "distance of the pour line (across the whole gap) from the side wall (hele_shaw only)", 0.0, 1e4),
+        "wall_friction": Key(0.0, float, "-", "side-wall friction mu_w of the glass plates (hele_shaw only): the rolling layer's friction gains mu_w * m / w (Taberlet et al. 2003); 0: off, nothing compiled", 0.0, 10.0),
     },
     "rules": {
         "preset": Key("default", str, "-", "rule preset: a file in rules/ by name"),
@@ -97,8 +100,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),
     },
     "observe": {
-        "river": Key(True, bool, "-", "write the river's azimuth, omega, share and the foot's helicoid step to timeseries.csv"),
+        "river": Key(True, bool, "-", "write the river's azimuth, omega, share and the foot's helicoid step to timeseries.csv (piles only: a hele_shaw cell writes its foot, flow reach and stop-up fronts instead)"),
         "river_window_s": Key(20.0, float, "s", "trailing window of the least-squares fit that gives omega_rad_s", 0.0, 1e7, lo_open=True),
+        "line_height_cm": Key(0.5, float, "cm", "hele_shaw: height above the base of the line along which the heap's foot and the spatio-temporal diagram are read (the paper: 0.5 cm)", 0.0, 1e3, lo_open=True),
+        "ladder_window_s": Key(5.0, float, "s", "hele_shaw: window over which the share of samples in which the foot does not advance is taken (the x_ci criterion)", 0.0, 1e6, lo_open=True),
     },
     "numerics": {
         "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
@@ -269,13 +274,21 @@ def _check_consistency(scene: dict) -> None:
     cells_side = round(lat["size_cm"] / lat["dx_cm"])
     if cells_side < 8:
         raise SceneError(f"lattice.size_cm / lattice.dx_cm gives {cells_side} cells a side; at least 8 are needed.")
-    cells = cells_side * cells_side
+    hele_shaw = bnd["kind"] == "hele_shaw"
+    across = lattice_shape(scene)[1]
+    if hele_shaw and across < 1:
+        raise SceneError(f"boundary.gap_cm = {bnd['gap_cm']:g} is narrower than one cell (lattice.dx_cm = {lat['dx_cm']:g}); "
+                         "use a finer cell or a wider gap.")
+    cells = cells_side * across
     need = cells * BYTES_PER_CELL
     avail = available_memory_bytes()
     if cells > MAX_CELLS or (avail is not None and need > avail):
         raise SceneError(
-            f"lattice.size_cm / lattice.dx_cm gives {cells_side}^2 cells, about {need / 2**30:.1f} GiB, "
+            f"lattice.size_cm / lattice.dx_cm gives {cells_side} x {across} cells, about {need / 2**30:.1f} GiB, "
             f"more than this machine can hold ({(avail or 0) / 2**30:.1f} GiB free).")
+    if hele_shaw and bnd["pour_at_cm"] >= lat["size_cm"]:
+        raise SceneError(f"boundary.pour_at_cm = {bnd['pour_at_cm']:g} lies beyond the cell's open end "
+                         f"(lattice.size_cm = {lat['size_cm']:g} cm).")
     half = lat["size_cm"] / 2
     if bnd["kind"] == "bci" and bnd["radius_cm"] > half:
         raise SceneError(f"boundary.radius_cm = {bnd['radius_cm']:g} does not fit on the lattice: it must be at most lattice.size_cm / 2 = {half:g} cm.")
@@ -284,13 +297,30 @@ def _check_consistency(scene: dict) -> None:
     q_cm = lat["dx_cm"] / scene["numerics"]["quanta_per_cell"]
     open_area = math.pi * bnd["radius_cm"] ** 2 if bnd["kind"] == "bci" else lat["size_cm"] ** 2
     poured = src["flux_cm3_s"] * min(scene["run"]["duration_s"], src["pour_s"])
-    tallest_cm = half * math.tan(math.radians(mat["rest_angle_deg"])) * 1.5 + (poured / open_area if bnd["kind"] != "bcii" else 0.0)
+    tallest_cm = half * math.tan(math.radians(mat["rest_angle_deg"])) * 1.5 + (poured / open_area if bnd["kind"] in ("bci", "box") else 0.0)
+    if hele_shaw:   # a heap against the wall, as long as the cell, and its flowing layer
+        tallest_cm = lat["size_cm"] * math.tan(math.radians(mat["rest_angle_deg"])) * 1.5
     if tallest_cm / q_cm > 2**30:
         raise SceneError(
             f"numerics.quanta_per_cell = {scene['numerics']['quanta_per_cell']} makes a height quantum of {q_cm:.3g} cm, "
             f"too small to count a pile up to {tallest_cm:.3g} cm tall in 32-bit integers; use fewer quanta per cell.")
-    if abs(src["x_cm"]) > half or abs(src["y_cm"]) > half:
+    if not hele_shaw and (abs(src["x_cm"]) > half or abs(src["y_cm"]) > half):
         raise SceneError(f"the impact point ({src['x_cm']:g}, {src['y_cm']:g}) cm lies off the lattice (half-size {half:g} cm).")
+
+
+def lattice_shape(scene: dict) -> tuple[int, int]:
+    """Cells along x and y: a square table, or a Hele-Shaw cell's length by its gap.
+
+    Examples
+    --------
+    >>> lattice_shape(resolve_scene({"boundary": {"kind": "hele_shaw", "gap_cm": 0.4}, "lattice": {"size_cm": 20.0}}))
+    (200, 4)
+    """
+    lat, bnd = scene["lattice"], scene["boundary"]
+    n = round(lat["size_cm"] / lat["dx_cm"])
+    if bnd["kind"] == "hele_shaw":
+        return n, round(bnd["gap_cm"] / lat["dx_cm"])
+    return n, n
 
 
 def available_memory_bytes() -> int | None:

@@ -6,7 +6,7 @@ import pytest
 from conftest import SMALL, build, steps_for
 
 
-@pytest.mark.parametrize("kind", ["box", "bci", "bcii"])
+@pytest.mark.parametrize("kind", ["box", "bci", "bcii", "hele_shaw"])
 def test_mass_balance_is_exact_over_thousands_of_steps(kind):
     sets = SMALL + [f"boundary.kind={kind}", "boundary.radius_cm=1.2", "source.flux_cm3_s=1.0"]
     eng = build(sets)
@@ -16,8 +16,25 @@ def test_mass_balance_is_exact_over_thousands_of_steps(kind):
     assert bal["residual"] == 0
     st = eng.state()
     assert st["static"].min() >= 0 and st["mobile"].min() >= 0
-    if kind != "bcii":
+    if kind not in ("bcii", "hele_shaw"):
         assert bal["outflow"] == 0
+
+
+def test_hele_shaw_loses_mass_only_at_its_open_far_end():
+    # a short cell and a long pour: the heap fills it against the side wall and spills
+    # over the far end; the side wall and the plates hold everything else
+    eng = build(["boundary.kind=hele_shaw", "lattice.size_cm=1.6", "boundary.gap_cm=0.4",
+                 "boundary.pour_at_cm=0.3", "source.flux_cm3_s=0.5", "observe.river=false"])
+    eng.advance(6000)
+    bal = eng.mass_balance()
+    st = eng.state()
+    assert st["static"].shape == (16, 4)
+    assert bal["outflow"] > 0 and bal["residual"] == 0
+    # the heap leans on the side wall: tallest there, falling towards the open end
+    profile = st["static"].mean(axis=1)
+    assert profile[0] > profile[-1] and profile[:3].mean() > profile[-3:].mean()
+    # nothing distinguishes one plate from the other: the heap is level across the gap
+    assert np.ptp(st["static"][:8], axis=1).max() < 0.2 * profile[:8].min()
 
 
 def test_open_table_counts_what_falls_off():

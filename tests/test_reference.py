@@ -12,6 +12,8 @@ from ca_river.reference import ReferenceStepper, isqrt
 from conftest import build
 
 BASE = ["lattice.size_cm=2.4", "source.flux_cm3_s=0.8"]
+HELE_SHAW = ["boundary.kind=hele_shaw", "lattice.size_cm=3", "boundary.gap_cm=0.5", "source.flux_cm3_s=0.8",
+             "observe.river=false"]
 
 SCENES = {
     "bcii_default": ["lattice.size_cm=3", "source.flux_cm3_s=1.0"],
@@ -21,6 +23,8 @@ SCENES = {
     "no_directional": BASE + ["rules.directional=false"],
     "coulomb_no_rest_static": BASE + ["rules.thin_friction=false", "rules.rest_static=false"],
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
+    "hele_shaw": HELE_SHAW,
+    "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
 }
 
 #: The engine's scratch fields, in the order the passes write them.
@@ -78,23 +82,25 @@ def test_reference_matches_engine_on_a_grown_pile(name):
 
 def _random_state(p, rng):
     """A busy state: a rough cone near Phi0 with spikes, mobile mass everywhere, fast and slow, flying."""
-    n = p.nx
-    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    r = np.hypot(ii - (n - 1) / 2, jj - (n - 1) / 2)
+    n, shape = p.nx, (p.nx, p.ny)
+    ii, jj = np.meshgrid(np.arange(p.nx), np.arange(p.ny), indexing="ij")
+    r = np.hypot(ii - (p.nx - 1) / 2, jj - (p.ny - 1) / 2)
+    if p.boundary == "hele_shaw":   # a heap against the side wall whose toe reaches the open end
+        r = ii - 0.5 * n
     per_cell = p.rest_slope // 65536                        # quanta of drop per cell at Phi0
-    static = np.maximum(per_cell * (n / 2 - r), 0) + rng.integers(-per_cell // 2, per_cell // 2, (n, n))
-    spikes = rng.random((n, n)) < 0.05
-    static = np.where(spikes, static + rng.integers(2 * per_cell, 8 * per_cell, (n, n)), static)
+    static = np.maximum(per_cell * (n / 2 - r), 0) + rng.integers(-per_cell // 2, per_cell // 2, shape)
+    spikes = rng.random(shape) < 0.05
+    static = np.where(spikes, static + rng.integers(2 * per_cell, 8 * per_cell, shape), static)
     static = np.maximum(static, 0).astype(np.int64)
-    mobile = np.where(rng.random((n, n)) < 0.6, rng.integers(1, 2 * per_cell, (n, n)), 0)
-    slow = rng.random((n, n)) < 0.35
-    speed = np.where(slow, rng.integers(0, max(p.stop_speed, 1), (n, n)), rng.integers(0, p.vmax, (n, n)))
-    angle = rng.uniform(0, 2 * np.pi, (n, n))
+    mobile = np.where(rng.random(shape) < 0.6, rng.integers(1, 2 * per_cell, shape), 0)
+    slow = rng.random(shape) < 0.35
+    speed = np.where(slow, rng.integers(0, max(p.stop_speed, 1), shape), rng.integers(0, p.vmax, shape))
+    angle = rng.uniform(0, 2 * np.pi, shape)
     state = {"static": static, "mobile": mobile,
              "vel_x": np.rint(speed * np.cos(angle)).astype(np.int64),
              "vel_y": np.rint(speed * np.sin(angle)).astype(np.int64)}
     if p.saltation:
-        state["flight"] = np.where(rng.random((n, n)) < 0.3, rng.integers(1, p.flight_steps + 1, (n, n)), 0)
+        state["flight"] = np.where(rng.random(shape) < 0.3, rng.integers(1, p.flight_steps + 1, shape), 0)
     if p.wall is not None:
         for key in state:
             state[key] = np.where(p.wall != 0, 0, state[key])
@@ -106,7 +112,8 @@ def _random_state(p, rng):
     BASE + ["boundary.kind=bci", "boundary.radius_cm=1", "rules.random=false"],
     BASE + ["boundary.kind=box", "rules.directional=false", "rules.thin_friction=false",
             "rules.rest_static=false"],
-], ids=["bcii_default", "bci_floor_rounding", "box_bare"])
+    HELE_SHAW + ["boundary.wall_friction=0.5"],
+], ids=["bcii_default", "bci_floor_rounding", "box_bare", "hele_shaw"])
 def test_reference_matches_engine_from_a_random_state(sets):
     eng = build(sets)
     p = eng.p
@@ -118,8 +125,8 @@ def test_reference_matches_engine_from_a_random_state(sets):
     out_before = ref.counters()[1]
     fell, rose = _step_both_and_compare(eng, ref, 30)
     assert fell and rose, "the window should see both release and settling"
-    if p.boundary == "bcii":
-        assert ref.counters()[1] > out_before, "mass should have left the open table"
+    if p.boundary in ("bcii", "hele_shaw"):
+        assert ref.counters()[1] > out_before, "mass should have left by the open edge"
 
 
 def test_isqrt_is_exact():

@@ -1,0 +1,126 @@
+"""The Hele-Shaw cell: its observables on planted signals, its runs and its experiment."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ca_river import hele_shaw
+from ca_river.hele_shaw_experiment import COLUMNS, run_hele_shaw
+from ca_river.runner import run_scene
+from ca_river.scene import load_scene
+from conftest import run_cli
+
+
+def _ladder(t, x_ci, t_ci, step_cm, period_s):
+    """A foot growing as sqrt until (t_ci, x_ci), then in steps of step_cm every period_s."""
+    smooth = x_ci * np.sqrt(t / t_ci)
+    ladder = x_ci + step_cm * np.floor((t - t_ci) / period_s)
+    return np.where(t < t_ci, smooth, ladder)
+
+
+@pytest.mark.parametrize("x_ci, t_ci, period", [(7.0, 60.0, 3.0), (4.0, 30.0, 5.0), (11.0, 101.0, 2.0)])
+def test_critical_length_finds_a_planted_transition(x_ci, t_ci, period):
+    t = np.arange(0.0, 3 * t_ci, 0.1)
+    res = hele_shaw.critical_length(t, _ladder(t, x_ci, t_ci, 0.2, period), window_s=5.0)
+    # the transition is found within one window of where it was planted
+    assert abs(res["t_ci_s"] - t_ci) <= 5.0
+    assert abs(res["x_ci_cm"] - x_ci) < 0.25
+    assert res["stall_share_before"] < 0.1 < 0.5 < res["stall_share_after"]
+
+
+def test_critical_length_is_nan_for_smooth_growth_and_for_a_ladder_from_the_start():
+    t = np.arange(0.0, 200.0, 0.1)
+    smooth = hele_shaw.critical_length(t, 0.8 * np.sqrt(t), window_s=5.0)
+    assert math.isnan(smooth["x_ci_cm"]) and smooth["stall_share_before"] < 0.05
+    # a ladder from the first window is a transition at the start: x_ci is where it began
+    steps = hele_shaw.critical_length(t, 0.1 * np.floor(t / 4.0), window_s=5.0)
+    assert steps["t_ci_s"] == 0.0
+    # a short intermittent episode followed by smooth growth again is no transition
+    episode = 0.8 * np.sqrt(t)
+    episode[(t > 50) & (t < 60)] = episode[np.searchsorted(t, 50.0)]
+    res = hele_shaw.critical_length(t, np.maximum.accumulate(episode), window_s=5.0)
+    assert math.isnan(res["x_ci_cm"])
+
+
+def test_ignore_below_skips_the_heap_under_the_pour_line():
+    # stalled while the heap is still under the jet (t < 10), smooth, then a ladder from t = 55
+    t = np.arange(0.0, 200.0, 0.1)
+    smooth = 0.3 + 0.5 * np.sqrt(np.maximum(t - 10, 0))
+    foot = np.where(t < 55, smooth, smooth[550] + 0.2 * np.floor((t - 55) / 4.0))
+    assert hele_shaw.critical_length(t, foot, 5.0)["t_ci_s"] == 0.0      # fooled by the start
+    res = hele_shaw.critical_length(t, foot, 5.0, ignore_below_cm=0.4)
+    assert res["t_ci_s"] == 55.0 and res["x_ci_cm"] == pytest.approx(smooth[550])
+
+
+def test_foot_position_on_a_planted_heap_is_sub_cell_and_moves_with_the_heap():
+    dx = 0.1
+    x = (np.arange(100) + 0.5) * dx
+    tan = math.tan(math.radians(36.0))
+    for toe in (3.0, 3.03, 3.07, 5.5):
+        surface = np.maximum((toe - x) * tan, 0.0)
+        # a straight flank crosses the line at toe - line / tan, to interpolation accuracy
+        assert hele_shaw.foot_position_cm(surface, dx, 0.5) == pytest.approx(toe - 0.5 / tan, abs=1e-9)
+
+
+def test_stopup_front_needs_a_climbing_reach_short_of_the_toe_with_mass_above():
+    dx = 0.1
+    rolling = np.zeros(50)
+    rolling[:20] = 0.01
+    assert hele_shaw.stopup_front(3.0, 2.0, 4.0, rolling, dx)
+    assert not hele_shaw.stopup_front(2.0, 3.0, 4.0, rolling, dx)        # advancing: an avalanche
+    assert not hele_shaw.stopup_front(2.1, 2.0, 4.0, rolling, dx)        # one cell: flicker
+    assert not hele_shaw.stopup_front(4.0, 3.95, 4.0, rolling, dx)       # at the toe: continuous
+    assert not hele_shaw.stopup_front(3.0, 2.0, 4.0, np.zeros(50), dx)   # nothing rolls
+
+
+def test_a_short_hele_shaw_run_writes_its_observables(tmp_path):
+    scene, _ = load_scene("hele_shaw", ["run.duration_s=8", "lattice.size_cm=6", "run.snapshot_every_s=4"])
+    summary = run_scene(scene, tmp_path, progress=False)
+    assert summary["mass"]["residual_cm3"] == 0.0
+    assert summary["lattice_cells"] == [60, 4]
+    hs = summary["hele_shaw"]
+    assert set(hs) >= {"x_ci_cm", "t_ci_s", "gap_cm", "stopup_share_before", "final_foot_x_cm"}
+    with open(tmp_path / "timeseries.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {"foot_x_cm", "flow_reach_cm", "stopup_front"} <= set(rows[0])
+    assert "river_azimuth_deg" not in rows[0]
+    foot = np.array([float(r["foot_x_cm"]) for r in rows])
+    # the heap grows away from the wall: its foot on the 0.5 cm line moves out
+    assert foot[-1] > 1.0 and foot[-1] >= foot[len(foot) // 2] > 0
+    # 8 s of 0.125 cm^3/s in a 0.4 cm gap is 2.5 cm^2 of heap: a triangle at about 36 deg
+    toe = float(rows[-1]["radius_cm"])
+    assert 2.0 < toe < 3.3
+    st = np.load(tmp_path / "spatiotemporal.npz")
+    assert st["surface_cm"].shape == (len(rows), 60)
+    assert (tmp_path / "spatiotemporal.png").stat().st_size > 5000
+
+
+def test_the_experiment_writes_its_table_and_figure(tmp_path):
+    run_hele_shaw(tmp_path, fluxes=(0.25, 1.0), gaps=(0.4,), seeds=(1,), duration_s=4.0, size_cm=4.0,
+                         workers=2, progress=False)
+    with open(tmp_path / "hele_shaw.csv", newline="") as fh:
+        table = list(csv.DictReader(fh))
+    assert list(table[0]) == COLUMNS and len(table) == 2
+    assert sorted(float(r["flux_cm3_s"]) for r in table) == [0.25, 1.0]
+    for back in table:
+        hs = json.loads((tmp_path / "sweep" / "runs" / back["run_dir"][-4:] / "summary.json").read_text())["hele_shaw"]
+        # an empty cell exactly where the run found no transition (NaN, written as null)
+        assert (back["x_ci_cm"] == "") == (hs["x_ci_cm"] is None)
+    assert (tmp_path / "hele_shaw.png").stat().st_size > 5000
+
+
+@pytest.mark.parametrize("sets, words", [
+    (["boundary.gap_cm=0.04"], "narrower than one cell"),
+    (["boundary.pour_at_cm=30"], "beyond the cell's open end"),
+])
+def test_bad_hele_shaw_cells_are_refused_in_one_sentence(tmp_path, sets, words):
+    args = ["run", "hele_shaw", "--out", str(tmp_path / "run")]
+    for s in sets:
+        args += ["--set", s]
+    res = run_cli(*args)
+    assert res.returncode == 2
+    assert words in res.stderr and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
+    assert not (tmp_path / "run").exists()
