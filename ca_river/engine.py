@@ -45,6 +45,8 @@ import taichi as ti
 from .params import AWAKE_HALO, BLOCK, INV_DIST, NEIGH8, STENCIL, UNIT8, Params, VEL_ONE, seed_key
 
 _INITIALISED: dict = {}
+#: Steps per launch of the serial kernel (small lattices on the CPU).
+SERIAL_CHUNK = 64
 
 
 def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
@@ -192,6 +194,11 @@ class Engine:
             self.awake.fill(1)
         self.step_count = 0
         self.seed_key = seed_key(p.seed)
+        # small lattices on the CPU: several steps per launch, serial (same bits, fewer launches)
+        on_cpu = str(ti.lang.impl.current_cfg().arch).split(".")[-1] in ("x64", "arm64")
+        self.serial = on_cpu and p.nx * p.ny <= p.serial_max_cells
+        if self.serial:
+            self.inject_table = ti.field(ti.i64, SERIAL_CHUNK + 1)   # the funnel's cumulative quanta by step
 
     # ---- cell classification -------------------------------------------------
     @ti.func
@@ -253,8 +260,20 @@ class Engine:
     # ---- the step ------------------------------------------------------------
     @ti.kernel
     def _step(self, step: ti.i32, inject_before: ti.i64, inject_after: ti.i64):
+        self._one_step(step, inject_before, inject_after)
+
+    @ti.kernel
+    def _steps_serial(self, first: ti.i32, count: ti.i32):
+        # several steps in one launch, each pass a serial loop: small lattices are bound by
+        # launches, not arithmetic; the passes give the same bits in any cell order
+        ti.loop_config(serialize=True)
+        for s in range(count):
+            self._one_step(first + s, self.inject_table[s], self.inject_table[s + 1])
+
+    @ti.func
+    def _one_step(self, step, inject_before, inject_after):
         # 1. exchange between static ground and the rolling layer
-        for i, j in self.static:
+        for i, j in ti.ndrange(self.p.nx, self.p.ny):
             hc = self.static[i, j]
             mc = self.mobile[i, j]
             h_new = hc
@@ -353,7 +372,7 @@ class Engine:
             self.surf[i, j] = surface   # the exchange keeps h + m, so pass 2 sees the same surface
 
         # 2. motion: speed from the slope along the flow, shares to the 8 neighbours
-        for i, j in self.static:
+        for i, j in ti.ndrange(self.p.nx, self.p.ny):
           if self._is_awake(i, j):   # a sleeping cell's shares and velocity are already zero
             m = self.mobile2[i, j]
             vx_out = 0
@@ -499,7 +518,7 @@ class Engine:
             self.vel2_y[i, j] = vy_out
 
         # 3. gather what the neighbours sent, with its momentum and flight
-        for i, j in self.static:
+        for i, j in ti.ndrange(self.p.nx, self.p.ny):
             if not self._is_wall(i, j) and self._is_awake(i, j):
                 stay = self.mobile2[i, j]
                 for k in ti.static(range(8)):
@@ -547,7 +566,7 @@ class Engine:
                     self.flight[i, j] = fly_new
 
         # 4. the funnel: this step's quanta, shared over the jet's cells
-        for k in self.jet_weight:
+        for k in range(self.jet_weight.shape[0]):
             w = self.jet_weight[k]
             add = (inject_after * w) // ti.i64(self.p.jet_weight_total) - (inject_before * w) // ti.i64(self.p.jet_weight_total)
             if add > 0:
@@ -566,7 +585,7 @@ class Engine:
 
         # 5. exact bookkeeping, once per step; next step's awake blocks
         if ti.static(self.use_skip):
-            for bi, bj in self.awake:
+            for bi, bj in ti.ndrange(self.awake.shape[0], self.awake.shape[1]):
                 self.awake[bi, bj] = self.awake_next[bi, bj]
                 self.awake_next[bi, bj] = 0
         for _ in range(1):
@@ -577,9 +596,21 @@ class Engine:
 
     # ---- host side -------------------------------------------------------------
     def advance(self, steps: int) -> None:
-        """Run ``steps`` steps (one kernel launch each)."""
+        """Run ``steps`` steps: one kernel launch each, or on a small lattice on the CPU
+        (``self.serial``) up to :data:`SERIAL_CHUNK` steps per launch in serial loops."""
         p = self.p
-        for _ in range(int(steps)):
+        steps = int(steps)
+        if self.serial:
+            while steps > 0:
+                n = min(steps, SERIAL_CHUNK)
+                s = self.step_count
+                self.inject_table.from_numpy(np.array([p.injected_by_step(s + k) for k in range(SERIAL_CHUNK + 1)],
+                                                      dtype=np.int64))
+                self._steps_serial(s, n)
+                self.step_count = s + n
+                steps -= n
+            return
+        for _ in range(steps):
             s = self.step_count
             self._step(s, p.injected_by_step(s), p.injected_by_step(s + 1))
             self.step_count = s + 1

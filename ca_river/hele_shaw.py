@@ -1,8 +1,10 @@
 """Observables of a heap in a Hele-Shaw cell, and the critical length x_ci.
 
 The cell's lattice is ``nx`` cells along the base (x, from the side wall) by the gap's
-cells across (y). Everything here works on gap-averaged profiles: the heap's height
-h(x) and the rolling layer's thickness m(x), in cm.
+cells across (y). The functions work on profiles along x, in cm: the surface h + m
+against the front plate (what the paper's camera saw through the glass; the runner
+reads the foot and the spatio-temporal diagram there, so that neither depends on how
+many cells resolve the gap), and the gap-mean rolling layer m(x) and static height.
 
 - **Foot**: where the surface h + m crosses the reading line ``line_height_cm`` above
   the base (the paper reads a line 0.5 cm up), interpolated linearly between cells so
@@ -19,6 +21,9 @@ h(x) and the rolling layer's thickness m(x), in cm.
   window with a stall share of at least :data:`LADDER_SHARE` after which at least
   :data:`LADDER_PERSIST` of all windows are ladder windows; x_ci is the foot's position
   there.
+- **x_ci_feed**: the same rule on the share of samples in which the rolling layer
+  stops short of the toe (:func:`starved`): the paper's own distinction, a flow that
+  feeds the foot continuously against avalanches that reach it now and then.
 """
 
 from __future__ import annotations
@@ -124,11 +129,35 @@ def stopup_front(reach_before_cm: float, reach_now_cm: float, toe_cm: float, mob
     return bool(np.count_nonzero(np.asarray(mobile_now_cm) > threshold_cm) >= 1)
 
 
-def stall_shares(time_s, foot_cm, window_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Start times of consecutive whole windows of ``window_s`` and the share of stalled intervals in each.
+def window_shares(time_s, flags, window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Start times of consecutive whole windows of ``window_s`` and the share of true ``flags`` in each.
 
-    An interval between two samples is stalled when the foot did not advance; a last,
-    incomplete window is left out.
+    ``flags[k]`` belongs to time ``time_s[k]``; a last, incomplete window is left out.
+
+    Examples
+    --------
+    >>> t = np.arange(0, 10, 0.5)
+    >>> starts, shares = window_shares(t, t >= 5, 2.5)
+    >>> starts.tolist(), shares.round(2).tolist()
+    ([0.0, 2.5, 5.0], [0.0, 0.0, 1.0])
+    """
+    t = np.asarray(time_s, dtype=np.float64)
+    f = np.asarray(flags, dtype=bool)
+    if t.size < 2:
+        return np.zeros(0), np.zeros(0)
+    n_win = int(math.floor((t[-1] - t[0]) / window_s + 1e-9))
+    starts, shares = [], []
+    for w in range(n_win):
+        lo = t[0] + w * window_s
+        sel = (t >= lo - 1e-9) & (t < lo + window_s - 1e-9)
+        if sel.any():
+            starts.append(lo)
+            shares.append(float(f[sel].mean()))
+    return np.array(starts), np.array(shares)
+
+
+def stall_shares(time_s, foot_cm, window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`window_shares` of the stalled intervals: those in which the foot did not advance.
 
     Examples
     --------
@@ -141,21 +170,31 @@ def stall_shares(time_s, foot_cm, window_s: float) -> tuple[np.ndarray, np.ndarr
     x = np.asarray(foot_cm, dtype=np.float64)
     if t.size < 2:
         return np.zeros(0), np.zeros(0)
-    stalled = np.diff(x) <= 0.0
-    t_mid = t[:-1]
-    n_win = int(math.floor((t[-1] - t[0]) / window_s + 1e-9))
-    starts, shares = [], []
-    for w in range(n_win):
-        lo = t[0] + w * window_s
-        sel = (t_mid >= lo - 1e-9) & (t_mid < lo + window_s - 1e-9)
-        if sel.any():
-            starts.append(lo)
-            shares.append(float(stalled[sel].mean()))
-    return np.array(starts), np.array(shares)
+    starts, shares = window_shares(t[:-1], np.diff(x) <= 0.0, window_s)
+    # the intervals end one sample later: a window needs its whole span of samples
+    whole = starts + window_s <= t[-1] + 1e-9
+    return starts[whole], shares[whole]
+
+
+def _onset(time_s, foot_cm, starts, shares, ignore_below_cm: float, names: tuple[str, str, str, str]) -> dict:
+    """The first window of share >= LADDER_SHARE after which >= LADDER_PERSIST of windows are so."""
+    t = np.asarray(time_s, dtype=np.float64)
+    x = np.asarray(foot_cm, dtype=np.float64)
+    nan = float("nan")
+    keep = np.interp(starts, t, x) >= ignore_below_cm if starts.size else np.zeros(0, bool)
+    starts, shares = starts[keep], shares[keep]
+    ladder = shares >= LADDER_SHARE
+    x_key, t_key, before, after = names
+    for w in range(len(starts)):
+        if ladder[w] and ladder[w:].mean() >= LADDER_PERSIST:
+            t_ci = float(starts[w])
+            return {x_key: float(np.interp(t_ci, t, x)), t_key: t_ci,
+                    before: float(shares[:w].mean()) if w else nan, after: float(shares[w:].mean())}
+    return {x_key: nan, t_key: nan, before: float(shares.mean()) if shares.size else nan, after: nan}
 
 
 def critical_length(time_s, foot_cm, window_s: float, ignore_below_cm: float = 0.0) -> dict:
-    """The continuous-to-intermittent transition of a heap's foot: ``x_ci_cm`` and ``t_ci_s``.
+    """The continuous-to-intermittent transition from the foot's motion: ``x_ci_cm`` and ``t_ci_s``.
 
     Windows that start while the foot is still shorter than ``ignore_below_cm`` (the
     heap under the pour line) are not counted. NaN where the ladder never sets in.
@@ -172,21 +211,68 @@ def critical_length(time_s, foot_cm, window_s: float, ignore_below_cm: float = 0
     >>> round(res["x_ci_cm"], 1), res["t_ci_s"]
     (7.0, 50.0)
     """
+    starts, shares = stall_shares(time_s, foot_cm, window_s)
+    return _onset(time_s, foot_cm, starts, shares, ignore_below_cm,
+                  ("x_ci_cm", "t_ci_s", "stall_share_before", "stall_share_after"))
+
+
+def starved(reach_cm, toe_cm, dx_cm: float) -> np.ndarray:
+    """Samples in which the rolling layer ends more than :data:`FRONT_CELLS` cells short of the toe.
+
+    Examples
+    --------
+    >>> starved(np.array([4.0, 3.95, 2.0, 0.0]), np.array([4.0, 4.0, 4.0, 4.0]), 0.1).tolist()
+    [False, False, True, True]
+    """
+    return np.asarray(reach_cm) < np.asarray(toe_cm) - FRONT_CELLS * dx_cm + 1e-12
+
+
+def feed_transition(time_s, foot_cm, reach_cm, toe_cm, dx_cm: float, window_s: float,
+                    ignore_below_cm: float = 0.0) -> dict:
+    """The transition from the feeding of the toe: ``x_ci_feed_cm`` where the flow stops reaching it.
+
+    The same rule as :func:`critical_length`, applied to the share of :func:`starved`
+    samples (the continuous regime feeds the toe all the time; the intermittent one only
+    when an avalanche arrives). x is read on the same line as the foot.
+
+    Examples
+    --------
+    >>> t = np.arange(0.0, 100.0, 0.1); toe = 0.1 * t
+    >>> reach = np.where((t < 40) | (t % 4 < 0.5), toe, 0.5 * toe)   # fed, then only every 4 s
+    >>> res = feed_transition(t, toe - 0.5, reach, toe, 0.1, 5.0)
+    >>> res["t_ci_feed_s"], round(res["x_ci_feed_cm"], 2)
+    (40.0, 3.5)
+    """
     t = np.asarray(time_s, dtype=np.float64)
-    x = np.asarray(foot_cm, dtype=np.float64)
-    nan = float("nan")
-    starts, shares = stall_shares(t, x, window_s)
-    keep = np.interp(starts, t, x) >= ignore_below_cm if starts.size else np.zeros(0, bool)
-    starts, shares = starts[keep], shares[keep]
-    ladder = shares >= LADDER_SHARE
-    for w in range(len(starts)):
-        if ladder[w] and ladder[w:].mean() >= LADDER_PERSIST:
-            t_ci = float(starts[w])
-            return {"x_ci_cm": float(np.interp(t_ci, t, x)), "t_ci_s": t_ci,
-                    "stall_share_before": float(shares[:w].mean()) if w else nan,
-                    "stall_share_after": float(shares[w:].mean())}
-    return {"x_ci_cm": nan, "t_ci_s": nan,
-            "stall_share_before": float(shares.mean()) if shares.size else nan, "stall_share_after": nan}
+    starts, shares = window_shares(t, starved(reach_cm, toe_cm, dx_cm), window_s)
+    return _onset(t, foot_cm, starts, shares, ignore_below_cm,
+                  ("x_ci_feed_cm", "t_ci_feed_s", "starved_share_before", "starved_share_after"))
+
+
+def summarise(series: dict, scene: dict, dx_cm: float) -> dict:
+    """The ``hele_shaw`` block of summary.json from a run's time series (arrays by column name).
+
+    x_ci from the foot's motion and from the toe's feeding, the stop-up fronts' share
+    before and after x_ci, and the heap's last foot. Samples from the first one in which
+    the heap spills over the open end are left out: its foot can no longer advance.
+    """
+    spilling = np.asarray(series["outflow_cm3"]) > 0
+    keep = slice(0, int(np.argmax(spilling)) if spilling.any() else len(spilling))
+    t = np.asarray(series["time_s"], dtype=np.float64)[keep]
+    foot = np.asarray(series["foot_x_cm"], dtype=np.float64)[keep]
+    fronts = np.asarray(series["stopup_front"], dtype=np.float64)[keep]
+    bnd, window = scene["boundary"], scene["observe"]["ladder_window_s"]
+    under_jet = bnd["pour_at_cm"] + scene["source"]["jet_radius_cm"]
+    res = critical_length(t, foot, window, ignore_below_cm=under_jet)
+    res.update(feed_transition(t, foot, np.asarray(series["flow_reach_cm"])[keep],
+                               np.asarray(series["radius_cm"])[keep], dx_cm, window, ignore_below_cm=under_jet))
+    after = t >= res["t_ci_s"] if math.isfinite(res["t_ci_s"]) else np.zeros(len(t), bool)
+
+    def share(sel):
+        return float(fronts[sel].mean()) if sel.any() else float("nan")
+
+    return {**res, "gap_cm": bnd["gap_cm"], "stopup_share_before": share(~after), "stopup_share_after": share(after),
+            "final_foot_x_cm": float(np.asarray(series["foot_x_cm"])[-1]), "reached_open_end": bool(spilling.any())}
 
 
 def plot_spatiotemporal(path, time_s, x_cm, surface_cm, line_cm: float, t_ci_s: float | None = None,

@@ -10,18 +10,20 @@ the sandpile's r2 and r3 lines overlaid when a ``phase_diagram.csv`` is given).
 from __future__ import annotations
 
 import csv
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from .errors import SceneError
+from .hele_shaw import summarise
 from .io import write_csv
+from .scene import load_scene
 from .sweep import Sweep, run_sweep
 
 COLUMNS = ["gap_cm", "flux_cm3_s", "seed", "x_ci_cm", "t_ci_s", "stall_share_before", "stall_share_after",
-           "stopup_share_before", "stopup_share_after", "final_foot_x_cm", "run_dir"]
+           "x_ci_feed_cm", "t_ci_feed_s", "starved_share_before", "starved_share_after",
+           "stopup_share_before", "stopup_share_after", "final_foot_x_cm", "reached_open_end", "run_dir"]
 #: The paper's one number: x_ci of about 7 cm at w = 0.4 cm, for F given as 0.125 (caption) or 0.25 (text).
 PAPER_POINT = {"gap_cm": 0.4, "x_ci_cm": 7.0, "flux_cm3_s": (0.125, 0.25)}
 
@@ -60,10 +62,7 @@ def run_hele_shaw(out: Path, *, fluxes=(0.125, 0.25, 0.5), gaps=(0.4, 0.8, 1.2),
     rows = []
     for srow in sweep_rows:
         run_dir = Path(srow["run_dir"])
-        try:
-            hs = json.loads((run_dir / "summary.json").read_text())["hele_shaw"]
-        except (OSError, ValueError, KeyError):
-            hs = {}
+        hs = measure_cell(run_dir)
         row = {"gap_cm": srow["boundary.gap_cm"], "flux_cm3_s": srow["source.flux_cm3_s"], "seed": srow["run.seed"],
                "run_dir": str(run_dir)}
         for key in COLUMNS[3:-1]:
@@ -73,6 +72,20 @@ def run_hele_shaw(out: Path, *, fluxes=(0.125, 0.25, 0.5), gaps=(0.4, 0.8, 1.2),
     write_csv(out / "hele_shaw.csv", COLUMNS, rows)
     plot_hele_shaw(out / "hele_shaw.png", rows, phase_diagram)
     return rows
+
+
+def measure_cell(run_dir: Path) -> dict:
+    """The ``hele_shaw`` numbers of a finished run folder, measured again from its time series
+    (so that folders written by an older version are measured by this one's criteria); {} if unreadable."""
+    run_dir = Path(run_dir)
+    try:
+        scene, _ = load_scene(str(run_dir / "scene.toml"))
+        with open(run_dir / "timeseries.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        series = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+        return summarise(series, scene, scene["lattice"]["dx_cm"])
+    except (OSError, KeyError, ValueError, IndexError, SceneError):
+        return {}
 
 
 def _read_phase_lines(path: Path) -> dict[str, list[tuple[float, float]]]:

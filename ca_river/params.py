@@ -97,6 +97,7 @@ class Params:
     spill_q16: int = 0                # share of a fast layer's mass spilled sideways per step, / 65536
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
+    serial_max_cells: int = 0         # lattices up to this many cells step serially, several steps per launch (CPU)
     # host arrays
     rest_slope_field: np.ndarray | None = field(repr=False, default=None)
     wall: np.ndarray | None = field(repr=False, default=None)
@@ -170,7 +171,7 @@ def make_params(scene: dict) -> Params:
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=round(rules["erosion"] * 65536),
         thick_quanta=round(rules["thick_cm"] / q_cm), spill_q16=round(rules["spill"] * 65536),
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
-        skip_frozen=num["skip_frozen"],
+        skip_frozen=num["skip_frozen"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
     if p.quenched_noise:

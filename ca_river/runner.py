@@ -213,7 +213,7 @@ class _Run:
         self.observe_river = scene["observe"]["river"] and not self.hele_shaw
         self.columns = TIMESERIES_COLUMNS + (RIVER_COLUMNS if self.observe_river else []) + \
             (HELE_SHAW_COLUMNS if self.hele_shaw else [])
-        self.profiles: list[np.ndarray] = []   # hele_shaw: the gap-mean surface h + m of every sample (cm)
+        self.profiles: list[np.ndarray] = []   # hele_shaw: the surface h + m against the front plate, every sample (cm)
         self.centre = ((params.nx - 1) / 2 + scene["source"]["x_cm"] / params.dx_cm,
                        (params.ny - 1) / 2 + scene["source"]["y_cm"] / params.dx_cm)
         self.tracker = RiverTracker(window_s=scene["observe"]["river_window_s"]) if self.observe_river else None
@@ -305,38 +305,30 @@ class _Run:
                 "helicoid_jump_cm": float(jump.size_cm), "helicoid_jump_azimuth_deg": float(jump.azimuth_deg)}
 
     def hele_shaw_row(self, static_cm, mobile_cm) -> dict:
-        """The heap's foot on the reading line, the flow's reach and the stop-up flag of one sample."""
+        """The heap's foot on the reading line, the flow's reach and the stop-up flag of one sample.
+
+        The foot and the spatio-temporal diagram are read where the paper's camera saw
+        them, against the front plate (the first column across the gap); the flow's reach
+        and the toe are gap means.
+        """
         dx, line = self.params.dx_cm, self.scene["observe"]["line_height_cm"]
         mobile = hele_shaw.gap_profile_cm(mobile_cm)
-        surface = hele_shaw.gap_profile_cm(static_cm) + mobile
-        self.profiles.append(surface)
+        front = static_cm[:, 0] + mobile_cm[:, 0]
+        self.profiles.append(front)
         reach = hele_shaw.flow_reach_cm(mobile, dx)
-        foot = hele_shaw.foot_position_cm(surface, dx, line)
+        foot = hele_shaw.foot_position_cm(front, dx, line)
         before = self.rows[-2]["flow_reach_cm"] if len(self.rows) > 1 else 0.0
         toe = hele_shaw.heap_length_cm(static_cm, dx)
         return {"foot_x_cm": foot, "flow_reach_cm": reach,
                 "stopup_front": float(hele_shaw.stopup_front(before, reach, toe, mobile, dx))}
 
     def hele_shaw_summary(self) -> dict:
-        """x_ci from the foot's motion, and the stop-up fronts' share before and after it."""
-        # once the heap spills over the open end its foot cannot advance: those samples say nothing
-        spilling = np.array([r["outflow_cm3"] > 0 for r in self.rows])
-        keep = slice(0, int(np.argmax(spilling)) if spilling.any() else len(self.rows))
-        t = np.array([r["time_s"] for r in self.rows])[keep]
-        foot = np.array([r["foot_x_cm"] for r in self.rows])[keep]
-        fronts = np.array([r["stopup_front"] for r in self.rows])[keep]
-        bnd = self.scene["boundary"]
-        res = hele_shaw.critical_length(t, foot, self.scene["observe"]["ladder_window_s"],
-                                        ignore_below_cm=bnd["pour_at_cm"] + self.scene["source"]["jet_radius_cm"])
-        after = t >= res["t_ci_s"] if math.isfinite(res["t_ci_s"]) else np.zeros(len(t), bool)
-        share = lambda sel: float(fronts[sel].mean()) if sel.any() else float("nan")  # noqa: E731
-        return {"x_ci_cm": res["x_ci_cm"], "t_ci_s": res["t_ci_s"], "gap_cm": bnd["gap_cm"],
-                "stall_share_before": res["stall_share_before"], "stall_share_after": res["stall_share_after"],
-                "stopup_share_before": share(~after), "stopup_share_after": share(after),
-                "final_foot_x_cm": float(self.rows[-1]["foot_x_cm"]), "reached_open_end": bool(spilling.any())}
+        """x_ci from the foot's motion and from the toe's feeding (:func:`ca_river.hele_shaw.summarise`)."""
+        series = {c: np.array([r[c] for r in self.rows]) for c in self.columns}
+        return hele_shaw.summarise(series, self.scene, self.params.dx_cm)
 
     def write_hele_shaw(self, summary: dict) -> None:
-        """spatiotemporal.npz (the gap-mean surface at every sample) and its picture, the paper's Fig. 9."""
+        """spatiotemporal.npz (the surface against the front plate at every sample) and its picture, the paper's Fig. 9."""
         p = self.params
         t = np.array([r["time_s"] for r in self.rows])
         x = (np.arange(p.nx) + 0.5) * p.dx_cm

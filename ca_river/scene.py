@@ -108,6 +108,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "numerics": {
         "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
         "skip_frozen": Key(True, bool, "-", "skip 16x16 blocks where nothing moved (the result is the same bit for bit)"),
+        "serial_max_cells": Key(1024, int, "cells", "on the CPU, lattices of at most this many cells run 64 steps per launch in serial loops (launch-bound otherwise; the same bits either way); 0: never", 0, 2**31 - 1),
         "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell", 8, 65536),
     },
 }

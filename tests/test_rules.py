@@ -80,10 +80,15 @@ def test_scene_compiles_only_what_it_enables():
     assert not hasattr(bare, "flight") and not hasattr(bare, "rest_slope")
     assert not hasattr(bare, "wall")
     assert hasattr(build(SMALL + ["boundary.kind=bci", "boundary.radius_cm=1"]), "wall")
+    cell = build(SMALL + ["boundary.kind=hele_shaw", "observe.river=false"])
+    assert not hasattr(cell, "wall") and not cell.use_wall_friction and cell.counts_outflow
+    assert build(SMALL + ["boundary.kind=hele_shaw", "boundary.wall_friction=0.2"]).use_wall_friction
 
 
 @pytest.mark.parametrize("boundary", [["boundary.kind=bcii"], ["boundary.kind=bci", "boundary.radius_cm=2"],
                                       ["boundary.kind=box"],
+                                      ["boundary.kind=hele_shaw", "lattice.size_cm=12", "boundary.gap_cm=0.4",
+                                       "boundary.wall_friction=0.3", "observe.river=false"],
                                       ["rules.preset=river", "rules.spill=0.005", "rules.pond_cm=0.5"]])
 def test_skipping_frozen_blocks_changes_no_bit(boundary):
     # a pile on a table wider than it, so that many blocks sleep; pour, then let it settle
@@ -99,3 +104,22 @@ def test_skipping_frozen_blocks_changes_no_bit(boundary):
         assert np.array_equal(a[key], b[key]), key
     asleep = skipping.awake.to_numpy() == 0
     assert asleep.mean() > 0.3, "the test must exercise sleeping blocks"
+
+
+@pytest.mark.parametrize("sets", [["lattice.size_cm=3"],
+                                  ["boundary.kind=hele_shaw", "lattice.size_cm=8", "boundary.gap_cm=0.4",
+                                   "observe.river=false"]])
+def test_several_steps_per_launch_change_no_bit(sets):
+    # a small lattice on the CPU runs 64 steps per launch in serial loops: the same bits,
+    # also across a chunk boundary that is not a multiple of the chunk
+    runs = []
+    for serial in (0, 10**6):
+        eng = build(sets + ["source.flux_cm3_s=1.0", f"numerics.serial_max_cells={serial}"])
+        assert eng.serial == (serial > 0)
+        eng.advance(1000)
+        eng.advance(333)
+        runs.append((eng.state(), eng.counters(), eng.step_count))
+    (a, ca, na), (b, cb, nb) = runs
+    assert ca == cb and na == nb == 1333 and ca[0] > 0
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
