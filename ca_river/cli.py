@@ -7,6 +7,7 @@ lost); 1 an internal error (a bug: please report the traceback).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -44,9 +45,11 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true")
 
     exp = sub.add_parser("experiment", help="run a named experiment")
-    exp.add_argument("name", choices=("stability", "kinematics"))
+    exp.add_argument("name", choices=("stability", "kinematics", "phase-diagram"))
     exp.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME)")
-    exp.add_argument("--fast", action="store_true", help="leave out the slowest cases")
+    exp.add_argument("--fast", action="store_true", help="leave out the slowest cases (phase-diagram: tiny scenes)")
+    exp.add_argument("--executor", choices=("local", "dask"), default="local", help="phase-diagram: how piles are run")
+    exp.add_argument("--workers", type=int, default=None, help="phase-diagram: piles run at once (default: one per core)")
 
     sub.add_parser("scenes", help="list the built-in scenes")
     keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
@@ -95,6 +98,20 @@ def _dispatch(args) -> int:
                 print(f"| `{name}` | {default} | {unit} | {meaning} |")
             else:
                 print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
+        return 0
+    if args.command == "experiment" and args.name == "phase-diagram":
+        from .phase_diagram import FAST, FULL, run_phase_diagram
+
+        if args.workers is not None and args.workers < 1:
+            raise SceneError(f"--workers must be at least 1, not {args.workers}.")
+        out = args.out or Path("runs") / args.name
+        rows = run_phase_diagram(out, FAST if args.fast else FULL, executor=args.executor, workers=args.workers)
+        fmt = lambda v: "-" if not math.isfinite(v) else f"{v:.2f}"  # noqa: E731
+        for r in rows:
+            print(f"F={r['flux_cm3_s']:g} seed {r['seed']}: r1 {fmt(r['r1_cm'])}, r2 {fmt(r['r2_cm'])}, "
+                  f"r3 {fmt(r['r3_cm'])} cm")
+        print((out / "top_views.txt").read_text().strip())
+        print(f"{out / 'phase_diagram.csv'}, {out / 'phase_diagram.png'}")
         return 0
     if args.command == "experiment" and args.name == "kinematics":
         from .kinematics import run_kinematics

@@ -8,6 +8,10 @@ Criteria (each over a trailing window of ``window_s`` seconds of samples; define
 - *quiet share*: the share of samples in the window that are not flowing. Flow that
   arrives in bursts separated by quiet spells is **intermittent** when the quiet share is
   at least ``quiet_share_min`` (0.3);
+- *stop-up fronts*: deposition climbing from the foot towards the apex in the river's
+  sector (:mod:`ca_river.stopup`; a per-sample uphill speed, 0 where none). A window
+  holding at least ``fronts_min`` (1) separate fronts is **intermittent** too: the flow
+  stopped at the foot and jammed backwards, whatever the quiet share;
 - otherwise the flow is steady, and it is **continuous** when one river carries it
   (median ``river_share`` at least ``share_min``, 0.5) and keeps one direction (direction
   consistency of the azimuth's steps at least ``consistency_min``, 0.7); else **unstable**
@@ -37,11 +41,18 @@ import numpy as np
 LABELS = ("unstable", "continuous", "intermittent")
 
 
-def classify(time_s, foot_flux_cm3, azimuth_deg, river_share, *, window_s: float = 10.0,
+def classify(time_s, foot_flux_cm3, azimuth_deg, river_share, *, stopup_cm_s=None, window_s: float = 10.0,
              flow_threshold_cm3: float = 1e-4, quiet_share_min: float = 0.3, share_min: float = 0.5,
-             consistency_min: float = 0.7) -> list[str]:
-    """One label per sample, from the trailing window ending at that sample."""
+             consistency_min: float = 0.7, fronts_min: int = 1) -> list[str]:
+    """One label per sample, from the trailing window ending at that sample.
+
+    ``stopup_cm_s`` (optional, one value per sample, > 0 while a stop-up front climbs)
+    adds the stop-up criterion; without it only the quiet share marks intermittency.
+    """
     t = np.asarray(time_s, float)
+    fronts = np.zeros(t.size, bool) if stopup_cm_s is None else np.nan_to_num(np.asarray(stopup_cm_s, float)) > 0
+    # a front event starts where a run of front samples starts
+    front_start = fronts & ~np.r_[False, fronts[:-1]]
     flux = np.asarray(foot_flux_cm3, float)
     az = np.asarray(azimuth_deg, float)
     share = np.asarray(river_share, float)
@@ -53,7 +64,8 @@ def classify(time_s, foot_flux_cm3, azimuth_deg, river_share, *, window_s: float
             start += 1
         sl = slice(start, k + 1)
         quiet = 1.0 - flowing[sl].mean()
-        if quiet >= quiet_share_min:
+        events = int(front_start[sl].sum()) + int(fronts[start] and not front_start[start])
+        if quiet >= quiet_share_min or (fronts_min > 0 and events >= fronts_min):
             labels.append("intermittent")
             continue
         shares = share[sl][flowing[sl] & np.isfinite(share[sl])]

@@ -17,7 +17,7 @@ from . import __version__
 from .errors import SceneError
 from .io import atomic_write_text, read_npz, write_csv, write_json, write_npz
 from .observables import apex_height_cm, footprint_radius_cm
-from . import regimes, river
+from . import regimes, river, stopup
 from .params import make_params
 from .river import RiverTracker
 from .scene import dumps_scene
@@ -25,7 +25,9 @@ from .scene import dumps_scene
 TIMESERIES_COLUMNS = ["time_s", "mass_cm3", "mobile_cm3", "radius_cm", "apex_height_cm",
                       "injected_cm3", "outflow_cm3"]
 RIVER_COLUMNS = ["river_azimuth_deg", "omega_rad_s", "river_share", "foot_flux_cm3", "foot_radius_at_river_cm",
-                 "helicoid_jump_cm", "helicoid_jump_azimuth_deg"]
+                 "helicoid_jump_cm", "helicoid_jump_azimuth_deg", "front_radius_cm", "front_azimuth_deg"]
+#: Written after RIVER_COLUMNS: the stop-up front's uphill speed (from the front radii so far) and the regime.
+DERIVED_COLUMNS = ["stopup_front_cm_s", "regime"]
 
 
 def check_out_dir(out: Path, force: bool = False, resume: bool = False) -> None:
@@ -261,18 +263,26 @@ class _Run:
                       mobile_cm=(st["mobile"] * p.q_cm).astype(np.float32),
                       time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm))
 
-    def regimes(self) -> list[str]:
+    def stopup_speeds(self):
+        """The stop-up front's uphill speed at every row so far (cm/s, 0 where none)."""
+        return stopup.front_speed_cm_s([r["time_s"] for r in self.rows], [r["front_radius_cm"] for r in self.rows],
+                                       [r["front_azimuth_deg"] for r in self.rows], dx_cm=self.params.dx_cm)
+
+    def regimes(self, speeds=None) -> list[str]:
         """The regime label of every row so far (a trailing window: earlier labels never change)."""
         col = {c: [r[c] for r in self.rows] for c in ("time_s", "foot_flux_cm3", "river_azimuth_deg", "river_share")}
         return regimes.classify(col["time_s"], col["foot_flux_cm3"], col["river_azimuth_deg"], col["river_share"],
+                                stopup_cm_s=self.stopup_speeds() if speeds is None else speeds,
                                 window_s=self.scene["observe"]["river_window_s"] / 2)
 
     def write_timeseries(self) -> None:
         if not self.observe_river:
             write_csv(self.out / "timeseries.csv", self.columns, self.rows)
             return
-        rows = [dict(row, regime=label) for row, label in zip(self.rows, self.regimes())]
-        write_csv(self.out / "timeseries.csv", self.columns + ["regime"], rows)
+        speeds = self.stopup_speeds()
+        rows = [dict(row, stopup_front_cm_s=float(v), regime=label)
+                for row, label, v in zip(self.rows, self.regimes(speeds), speeds)]
+        write_csv(self.out / "timeseries.csv", self.columns + DERIVED_COLUMNS, rows)
 
     def river_row(self, static_cm, mobile_cm, time_s) -> dict:
         """The river's observables of one sample (NaN where nothing flows to the foot)."""
@@ -282,6 +292,8 @@ class _Run:
         unwrapped = self.tracker.update(time_s, azimuth)
         radii = river.footprint_radius_by_azimuth(static_cm, dx, self.centre)
         jump = river.helicoid_jump(radii)
+        front_r, front_az = stopup.front_radius_cm(mobile_cm, static_cm, dx, self.centre,
+                                                   foot_radius_cm=self.rows[-1]["radius_cm"])
         at_river = nan
         if azimuth is not None:
             at_river = float(radii[int(azimuth % 360.0 / 360.0 * len(radii)) % len(radii)])
@@ -290,7 +302,8 @@ class _Run:
                 "river_share": float(river.river_share(profile, azimuth)),
                 "foot_flux_cm3": float(profile.sum()),
                 "foot_radius_at_river_cm": at_river,
-                "helicoid_jump_cm": float(jump.size_cm), "helicoid_jump_azimuth_deg": float(jump.azimuth_deg)}
+                "helicoid_jump_cm": float(jump.size_cm), "helicoid_jump_azimuth_deg": float(jump.azimuth_deg),
+                "front_radius_cm": front_r, "front_azimuth_deg": front_az}
 
     # -- the loop ---------------------------------------------------------------------
     def execute(self) -> dict:
