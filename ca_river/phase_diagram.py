@@ -52,12 +52,12 @@ PAPER = {"f_star_cm3_s": 1.0,                       # P5: no stable continuous r
 class Plan:
     """What the experiment runs: fluxes, seeds, the table and how far each pile grows."""
 
-    fluxes: tuple = (0.5, 1.0, 2.0)
+    fluxes: tuple = (0.25, 0.5, 1.0, 2.0)
     seeds: tuple = (1, 2)
     size_cm: float = 16.0
     dx_cm: float = 0.1
-    target_frac: float = 0.8            # grow until the mass-balance radius is this share of the half-side
-    max_duration_s: float = 300.0
+    target_frac: float = 0.9            # grow until the mass-balance radius is this share of the half-side
+    max_duration_s: float = 800.0
     sample_every_s: float = 0.2
     snapshot_every_s: float = 5.0
     extra: dict = field(default_factory=dict)
@@ -129,7 +129,8 @@ def label_history(ts: dict, scene: dict) -> tuple[list[str], np.ndarray]:
     if "front_radius_cm" not in ts:
         raise SceneError("the run's timeseries.csv has no front_radius_cm column: it was written with "
                          "observe.river off or by an older version; run it again.")
-    speeds = stopup.front_speed_cm_s(ts["time_s"], ts["front_radius_cm"], ts["front_azimuth_deg"], dx_cm=dx)
+    speeds = stopup.front_speed_cm_s(ts["time_s"], ts["front_radius_cm"], ts["front_azimuth_deg"], dx_cm=dx,
+                                     foot_radius=ts["radius_cm"])
     labels = regimes.classify(ts["time_s"], ts["foot_flux_cm3"], ts["river_azimuth_deg"], ts["river_share"],
                               stopup_cm_s=speeds, window_s=scene["observe"]["river_window_s"] / 2)
     return labels, speeds

@@ -266,7 +266,8 @@ class _Run:
     def stopup_speeds(self):
         """The stop-up front's uphill speed at every row so far (cm/s, 0 where none)."""
         return stopup.front_speed_cm_s([r["time_s"] for r in self.rows], [r["front_radius_cm"] for r in self.rows],
-                                       [r["front_azimuth_deg"] for r in self.rows], dx_cm=self.params.dx_cm)
+                                       [r["front_azimuth_deg"] for r in self.rows], dx_cm=self.params.dx_cm,
+                                       foot_radius=[r["radius_cm"] for r in self.rows])
 
     def regimes(self, speeds=None) -> list[str]:
         """The regime label of every row so far (a trailing window: earlier labels never change)."""

@@ -13,10 +13,11 @@ lattice, at each sample:
   bins (:func:`front_radius_cm`). A stream whose feed has stopped has no fed layer, so
   its draining or freezing is not taken for a front;
 - a *stop-up front* is under way at a sample when the front radius has moved uphill
-  (towards the axis) by at least one cell in each of the last ``n_intervals`` sampling
-  intervals, by at least ``min_climb_cm`` in all, with the sector staying within
-  ``half_width_deg`` of where it was (:func:`front_speed_cm_s`). Its value is the uphill
-  speed over those intervals (cm/s); 0 when there is none.
+  (towards the axis) by at least one cell in each sampling interval of a climb of at
+  least ``n_intervals`` (2) intervals, by at least a quarter of the foot radius (and
+  0.3 cm) in all, with the sector staying within ``half_width_deg`` from one sample to
+  the next (:func:`front_speed_cm_s`). Its value is the climb's uphill speed so far
+  (cm/s); 0 when there is none.
 
 A steady river has its lower end at the foot (moving outwards, slowly, as the pile
 grows) and gives 0; so does a river whose feed stops (it is no longer fed).
@@ -25,8 +26,8 @@ Examples
 --------
 >>> t = np.arange(6) * 0.5
 >>> r = np.array([5.0, 5.0, 4.6, 4.2, 3.8, 3.8])      # climbing 0.8 cm/s between 0.5 s and 2 s
->>> front_speed_cm_s(t, r, np.zeros(6), dx_cm=0.1).round(2).tolist()
-[0.0, 0.0, 0.0, 0.8, 0.8, 0.0]
+>>> front_speed_cm_s(t, r, np.zeros(6), dx_cm=0.1, foot_radius=np.full(6, 4.0)).round(2).tolist()
+[0.0, 0.0, 0.0, 0.0, 0.8, 0.0]
 """
 
 from __future__ import annotations
@@ -149,16 +150,20 @@ def front_radius_cm(mobile_cm: np.ndarray, static_cm: np.ndarray, dx_cm: float, 
     return float((k0 + outer + 1) * dx_cm), float(azimuth_deg)
 
 
-def front_speed_cm_s(time_s, front_radius, front_azimuth, *, dx_cm: float, n_intervals: int = 2,
-                     min_climb_cm: float | None = None, half_width_deg: float = 30.0) -> np.ndarray:
+def front_speed_cm_s(time_s, front_radius, front_azimuth, *, dx_cm: float, foot_radius=None,
+                     n_intervals: int = 2, min_climb_cm: float | None = None, min_climb_frac: float = 0.25,
+                     half_width_deg: float = 30.0) -> np.ndarray:
     """Uphill speed of a stop-up front at each sample (cm/s, 0 where there is none).
 
-    Sample ``k`` carries a front when, in each of the ``n_intervals`` intervals ending at
-    ``k``, the front radius fell by at least one cell (``dx_cm``), the total fall is at
-    least ``min_climb_cm`` (default ``max(0.3, 3 * dx_cm)``) and the sector's azimuth
-    stayed within ``half_width_deg``; the value is that fall over the time it took. NaN
-    radii (nothing flowing) break a front. A pure function of the samples up to ``k``,
-    so a run continued from a checkpoint gives the same column.
+    A climb is a run of consecutive sampling intervals in each of which the front radius
+    fell by at least one cell (``dx_cm``) with the sector's azimuth staying within
+    ``half_width_deg``. Sample ``k`` carries a front when the climb ending at ``k`` has
+    lasted at least ``n_intervals`` intervals and has risen by at least ``min_climb_cm``
+    (default ``max(0.3, 3 * dx_cm)``) and by ``min_climb_frac`` of the foot radius where
+    it began (``foot_radius``, one value per sample; a quarter of the flank: the paper's
+    fronts climb from the foot to the top); the value is the climb so far over the time
+    it took. NaN radii (nothing fed) break a climb. Each value depends only on the
+    samples up to ``k``, so a run continued from a checkpoint gives the same column.
 
     Examples
     --------
@@ -169,17 +174,20 @@ def front_speed_cm_s(time_s, front_radius, front_azimuth, *, dx_cm: float, n_int
     t = np.asarray(time_s, dtype=np.float64)
     r = np.asarray(front_radius, dtype=np.float64)
     az = np.asarray(front_azimuth, dtype=np.float64)
+    foot = np.zeros(t.size) if foot_radius is None else np.nan_to_num(np.asarray(foot_radius, dtype=np.float64))
     if min_climb_cm is None:
         min_climb_cm = max(0.3, 3.0 * dx_cm)
     out = np.zeros(t.size)
     step_ok = np.zeros(t.size, dtype=bool)
     with np.errstate(invalid="ignore"):
-        drop = np.r_[np.nan, r[:-1] - r[1:]]
-        same = np.r_[False, _circ_dist_deg(az[1:], az[:-1]) <= half_width_deg]
-    step_ok[1:] = (drop[1:] >= dx_cm * (1 - 1e-9)) & same[1:]
-    for k in range(n_intervals, t.size):
-        if step_ok[k - n_intervals + 1: k + 1].all():
-            climb = r[k - n_intervals] - r[k]
-            if climb >= min_climb_cm * (1 - 1e-9) and t[k] > t[k - n_intervals]:
-                out[k] = climb / (t[k] - t[k - n_intervals])
+        step_ok[1:] = (r[:-1] - r[1:] >= dx_cm * (1 - 1e-9)) & (_circ_dist_deg(az[1:], az[:-1]) <= half_width_deg)
+    start = 0
+    for k in range(1, t.size):
+        if not step_ok[k]:
+            start = k
+            continue
+        climb = r[start] - r[k]
+        need = max(min_climb_cm, min_climb_frac * foot[start])
+        if k - start >= n_intervals and climb >= need * (1 - 1e-9) and t[k] > t[start]:
+            out[k] = climb / (t[k] - t[start])
     return out

@@ -45,8 +45,10 @@ def test_a_planted_front_climbing_at_a_known_rate_is_detected():
     fr, fa = _series(r_low, np.full(t.size, 60.0), rng)
     assert fr[0] == pytest.approx(R, abs=2 * DX)            # the steady river reaches the foot
     assert np.nanmedian(np.abs(fa - 60.0)) < 5.0            # in its own sector
-    v = front_speed_cm_s(t, fr, fa, dx_cm=DX)
-    climbing = (t > 1.2 + 0.4 + 1e-9) & (t <= 2.8 + 1e-9)  # two whole intervals into the climb
+    v = front_speed_cm_s(t, fr, fa, dx_cm=DX, foot_radius=np.full(t.size, R))
+    # detected once it has climbed a quarter of the flank (and two intervals), until it stops
+    climbing = (t >= 1.2 + 0.25 * R / speed - 1e-9) & (t <= 2.8 + 1e-9)
+    assert climbing.sum() >= 4
     assert (v[climbing] > 0).all()
     assert np.median(v[climbing]) == pytest.approx(speed, rel=0.15)
     assert (v[t <= 1.2 + 1e-9] == 0).all() and (v[t > 3.0] == 0).all()
@@ -58,8 +60,17 @@ def test_a_steady_river_has_no_front(turning_deg_per_sample):
     t = np.arange(0.0, 10.0, 0.2)
     r_low = R + rng.normal(0, 0.05, t.size)                 # the foot, with jitter, growing slowly
     fr, fa = _series(r_low + 0.01 * t, 60.0 + turning_deg_per_sample * np.arange(t.size), rng)
-    v = front_speed_cm_s(t, fr, fa, dx_cm=DX)
+    v = front_speed_cm_s(t, fr, fa, dx_cm=DX, foot_radius=np.full(t.size, R))
     assert (v == 0).all()
+
+
+def test_a_short_climb_is_not_a_front():
+    """Less than a quarter of the flank: the foot of a river jittering, not a front from the foot to the top."""
+    t = np.arange(0.0, 2.0, 0.2)
+    r = np.r_[np.full(4, R), R - 0.3 * np.arange(1, 4), np.full(3, R - 0.9)]
+    assert (front_speed_cm_s(t, r, np.zeros(t.size), dx_cm=DX, foot_radius=np.full(t.size, R)) == 0).all()
+    assert (front_speed_cm_s(t, r, np.zeros(t.size), dx_cm=DX, foot_radius=np.full(t.size, R),
+                             min_climb_frac=0.15) > 0).any()
 
 
 def test_a_river_cut_off_from_its_feed_is_not_a_front():
