@@ -10,8 +10,9 @@ and r3 (:func:`ca_river.regimes.transition_radii`). Written into ``--out``:
 - ``phase_diagram.csv``: ``flux_cm3_s, seed, r1_cm, r2_cm, r3_cm`` (empty where a line
   does not exist in that run);
 - ``phase_runs.csv``: per run, the final radius, the share of each regime, the number of
-  stop-up fronts, the intermittent share in radial bands, and the topography of the last
-  snapshot (:mod:`ca_river.topography`);
+  stop-up fronts, the intermittent share in radial bands of 1 cm (after the first
+  window, whose labels are not settled), and the topography of the last snapshot
+  (:mod:`ca_river.topography`);
 - ``phase_diagram.png``: radius across, flux up; each run is a strip coloured by its
   regime along its radius, the measured lines R1, R2, R3 join the per-flux means, and
   what ``targets.md`` gives of the paper's diagram is drawn for comparison;
@@ -169,6 +170,7 @@ def measure_run(run_dir: Path) -> dict:
     starts = fronts & ~np.r_[False, fronts[:-1]]
     flowing = np.nan_to_num(ts["foot_flux_cm3"]) > 1e-4
     edges = np.arange(0.0, math.ceil(float(np.nanmax(r))) + 1.0, 1.0)
+    settled = t - t[0] >= scene["observe"]["river_window_s"] / 2     # the first window has no settled label
     snaps = sorted((run_dir / "snapshots").glob("snap_*.npz"))
     summary = {}
     try:
@@ -184,7 +186,8 @@ def measure_run(run_dir: Path) -> dict:
            "stopup_fronts": int(starts.sum()),
            "stopup_speed_cm_s": float(np.median(speeds[fronts])) if fronts.any() else math.nan,
            "intermittent_share_by_radius": " ".join(f"{lo:g}-{hi:g}:{s:.2f}" for lo, hi, s in zip(
-               edges[:-1], edges[1:], share_by_radius(r, labels, edges)) if np.isfinite(s)),
+               edges[:-1], edges[1:], share_by_radius(r[settled], [labels[k] for k in np.nonzero(settled)[0]],
+                                                      edges)) if np.isfinite(s)),
            "run_dir": str(run_dir)}
     for lab in regimes.LABELS:
         row[f"share_{lab}"] = labels.count(lab) / len(labels)
@@ -239,10 +242,11 @@ def plot_phase_diagram(runs: list[dict], path: Path) -> None:
     for run in runs:
         k = seeds.index(run["seed"])
         y = run["flux_cm3_s"] * (1 + spread * ((k + 0.5) / len(seeds) - 0.5) * 2)
-        r, labels = np.asarray(run["_radius"]), run["_labels"]
+        r, labels, t = np.asarray(run["_radius"]), run["_labels"], np.asarray(run["_time"])
         for a in range(len(labels) - 1):
             if r[a + 1] > r[a]:
-                ax.plot([r[a], r[a + 1]], [y, y], color=COLOURS[labels[a]], lw=6, solid_capstyle="butt")
+                colour = COLOURS[labels[a]] if t[a] - t[0] >= run["_window"] else "white"
+                ax.plot([r[a], r[a + 1]], [y, y], color=colour, lw=6, solid_capstyle="butt")
     marks = {"r1_cm": ("R1", "k", "o"), "r2_cm": ("R2", "tab:red", "s"), "r3_cm": ("R3", "darkred", "^")}
     for key, (name, colour, marker) in marks.items():
         xs, ys = [], []
@@ -255,22 +259,22 @@ def plot_phase_diagram(runs: list[dict], path: Path) -> None:
                 ys.append(f)
         if xs:
             ax.plot(xs, ys, "-", marker=marker, color=colour, label=f"{name} (mean over seeds)")
-    ax.axhline(PAPER["f_star_cm3_s"], color="k", ls="--", lw=0.8)
-    ax.text(ax.get_xlim()[0] if False else 0.2, PAPER["f_star_cm3_s"] * 1.04,
-            "paper: no stable continuous river above ~1 cm$^3$/s", fontsize=7)
+    ax.axhline(PAPER["f_star_cm3_s"], color="k", ls="--", lw=0.8,
+               label="paper: no stable continuous river above ~1 cm$^3$/s")
     for key, text in (("continuous_pile_radius_cm", "paper Fig. 2\ncontinuous pile"),
                       ("intermittent_pile_radius_cm", "paper Fig. 2\nintermittent pile")):
         ax.axvline(PAPER[key], color="grey", ls=":", lw=0.8)
         ax.text(PAPER[key], 0.98, text, fontsize=6, ha="right", va="top", rotation=90,
                 transform=ax.get_xaxis_transform())
     ax.set_yscale("log")
-    ax.set_ylim(min(fluxes) / 1.6, max(fluxes) * 1.6)
+    ax.set_ylim(min(min(fluxes), PAPER["f_star_cm3_s"]) / 1.6, max(max(fluxes), PAPER["f_star_cm3_s"]) * 1.6)
     ax.set_xlim(0, max(max(float(np.nanmax(r["_radius"])) for r in runs), PAPER["intermittent_pile_radius_cm"]) + 0.5)
     ax.set_xlabel("pile radius r (cm)")
     ax.set_ylabel("flux F (cm$^3$/s)")
     handles = [Patch(color=c, label=lab) for lab, c in COLOURS.items()]
+    handles.append(Patch(facecolor="white", edgecolor="grey", label="first window (no label yet)"))
     h2, l2 = ax.get_legend_handles_labels()
-    ax.legend(handles=handles + h2, fontsize=7, loc="lower right")
+    ax.legend(handles=handles + h2, fontsize=7, loc="upper left")
     ax.set_title("measured regimes (strips: one per run; the paper's R1-R3 lines are not in its text)", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -325,8 +329,9 @@ def plot_top_views(runs: list[dict], path: Path) -> str:
         ax.set_title(f"{regime}: F = {run['flux_cm3_s']:g}, seed {run['seed']}, t = {snap_t:.0f} s, "
                      f"r = {radius:.1f} cm", fontsize=8)
         ax.set_xlabel("x (cm)")
+        early = not radius >= run["r1_cm"]          # NaN r1 counts as early too
         notes.append(f"{regime}: {snap_path} (F = {run['flux_cm3_s']:g}, seed {run['seed']}, t = {snap_t:.1f} s, "
-                     f"r = {radius:.2f} cm)")
+                     f"r = {radius:.2f} cm" + (", before the pile's first continuous stretch r1)" if early else ")"))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

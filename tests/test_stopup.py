@@ -75,8 +75,7 @@ def test_a_short_climb_is_not_a_front():
 
 def test_a_river_cut_off_from_its_feed_is_not_a_front():
     """Its lower part freezes while its tail is already gone: the flow is no longer fed."""
-    rng = np.random.default_rng(3)
-    m = _river(60.0, 2.5, rng=None)
+    m = _river(60.0, 2.5)
     m[RAD < 1.8] = 0.0
     r, _ = front_radius_cm(m, CONE, DX, C, foot_radius_cm=R)
     assert np.isnan(r)
