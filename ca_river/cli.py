@@ -44,9 +44,11 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true")
 
     exp = sub.add_parser("experiment", help="run a named experiment")
-    exp.add_argument("name", choices=("stability", "kinematics"))
+    exp.add_argument("name", choices=("stability", "kinematics", "convergence"))
     exp.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME)")
     exp.add_argument("--fast", action="store_true", help="leave out the slowest cases")
+    exp.add_argument("--threads", type=int, default=None,
+                     help="CPU threads of each run (convergence only; default 1, so wall times compare)")
 
     sub.add_parser("scenes", help="list the built-in scenes")
     keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
@@ -109,6 +111,18 @@ def _dispatch(args) -> int:
                   f"law ratio {r['omega_law_ratio']:.2f} (with delta_r = run-out: {r['omega_law_ratio_runout']:.2f}), "
                   f"river {r['river_slope_deg']:.1f} vs far {r['far_slope_deg']:.1f} deg")
         print(f"{out / 'kinematics.csv'}")
+        return 0
+    if args.command == "experiment" and args.name == "convergence":
+        from .convergence import plan, report, run_convergence
+        from .runner import check_out_dir
+
+        if args.threads is not None and args.threads < 1:
+            raise SceneError(f"--threads must be at least 1, not {args.threads}.")
+        out = args.out or Path("runs") / args.name
+        check_out_dir(out, force=True)
+        result = run_convergence(out, plan(fast=args.fast), threads=args.threads or 1)
+        print(report(result))
+        print(f"{out / 'convergence.csv'}")
         return 0
     if args.command == "experiment":
         from .runner import check_out_dir

@@ -179,6 +179,9 @@ class Engine:
         self.step_in = ti.field(ti.i64, ())
         self.total_out = ti.field(ti.i64, ())
         self.total_in = ti.field(ti.i64, ())
+        # cell-steps where gravity would have pushed a layer past vmax (the speed cap that sets dt)
+        self.step_cap = ti.field(ti.i64, ())
+        self.total_cap = ti.field(ti.i64, ())
         self.use_skip = p.skip_frozen
         if self.use_skip:
             # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step
@@ -410,6 +413,8 @@ class Engine:
                             speed -= _sdiv(mu * ti.i64(self.p.gravity_gain), ti.i64(1) << 32)
                         else:
                             speed -= ti.i64(self.p.friction)
+                    if speed > ti.i64(self.p.vmax):
+                        self.step_cap[None] += 1   # the speed cap (the time-step limit) binds here
                     speed = ti.min(ti.max(speed, ti.i64(0)), ti.i64(self.p.vmax))
                     if along_slope > self._rest(i, j) and speed < ti.i64(self.p.stop_speed):
                         # no static friction holds a surface steeper than Phi0: the layer starts
@@ -563,6 +568,8 @@ class Engine:
             self.total_in[None] += self.step_in[None]
             self.step_out[None] = 0
             self.step_in[None] = 0
+            self.total_cap[None] += self.step_cap[None]
+            self.step_cap[None] = 0
 
     # ---- host side -------------------------------------------------------------
     def advance(self, steps: int) -> None:
@@ -600,6 +607,14 @@ class Engine:
     def set_counters(self, injected: int, outflow: int) -> None:
         self.total_in[None] = injected
         self.total_out[None] = outflow
+
+    def speed_cap_hits(self) -> int:
+        """Cell-steps since the start where the speed cap ``vmax`` bound (a layer would have moved
+        more than ``numerics.courant`` cells in one step); a diagnostic only, the rules ignore it."""
+        return int(self.total_cap[None])
+
+    def set_speed_cap_hits(self, hits: int) -> None:
+        self.total_cap[None] = hits
 
     def mass_balance(self) -> dict[str, int]:
         """Exact mass bookkeeping in quanta: injected = on lattice + outflow + residual."""

@@ -201,6 +201,8 @@ class _Run:
         atomic_write_text(out / "scene.toml", self.scene_text)
         self.wall0 = time.perf_counter()
         self.wall_before = 0.0
+        self.cpu0 = time.process_time()     # CPU time of this process (all its threads)
+        self.cpu_before = 0.0
         self.arch_used = init_taichi(arch, threads)
         self.engine = Engine(params)
         self.rows: list[dict] = []
@@ -220,9 +222,10 @@ class _Run:
         self.write_timeseries()
         tracker = json.dumps(self.tracker.state()) if self.tracker else ""
         write_npz(self.out / CHECKPOINT, step=np.int64(self.step), injected=np.int64(injected),
-                  outflow=np.int64(outflow), rows=table.reshape(-1, len(self.columns)),
+                  outflow=np.int64(outflow), speed_cap_hits=np.int64(self.engine.speed_cap_hits()), rows=table.reshape(-1, len(self.columns)),
                   scene_toml=np.array(self.scene_text), tracker=np.array(tracker),
                   wall_s=np.float64(self.wall_before + time.perf_counter() - self.wall0),
+                  cpu_s=np.float64(self.cpu_before + time.process_time() - self.cpu0),
                   **{f"state_{k}": v for k, v in state.items()})
 
     def restore(self, ckpt: dict) -> None:
@@ -230,12 +233,14 @@ class _Run:
             raise SceneError(f"--resume {self.out}: scene.toml no longer matches the checkpoint.")
         self.engine.load_state({k[6:]: v for k, v in ckpt.items() if k.startswith("state_")})
         self.engine.set_counters(int(ckpt["injected"]), int(ckpt["outflow"]))
+        self.engine.set_speed_cap_hits(int(ckpt.get("speed_cap_hits", 0)))
         self.step = int(ckpt["step"])
         self.engine.step_count = self.step
         self.rows = [dict(zip(self.columns, map(float, r))) for r in ckpt["rows"]]
         if self.tracker:
             self.tracker = RiverTracker.from_state(json.loads(str(ckpt["tracker"])))
         self.wall_before = float(ckpt["wall_s"])
+        self.cpu_before = float(ckpt.get("cpu_s", 0.0))
 
     # -- samples --------------------------------------------------------------------
     def record(self) -> None:
@@ -330,6 +335,29 @@ class _Run:
                 "regime_shares": {lab: labels.count(lab) / len(labels) for lab in regimes.LABELS},
                 **{f"{k}_cm": v for k, v in radii.items()}}
 
+    def error_indicators(self, balance: dict) -> dict:
+        """The run's own numerical error indicators (the ``errors`` block of summary.json).
+
+        - ``mass_residual_cm3``: injected - on lattice - outflow (exact integer bookkeeping: 0);
+        - ``speed_cap_hits``: cell-steps where gravity would have pushed a layer past ``vmax``
+          (more than ``numerics.courant`` cells a step) and the cap held it there, counted in the
+          kernel; ``speed_cap_hits_per_step`` is that per step;
+        - ``max_static_slope_deg`` and ``slope_violations``: the steepest static slope at the last
+          step and how many static cells are steeper than their own Phi0 there. While the funnel
+          still pours, cells above Phi0 are failing cells about to release (a few are expected);
+          on a pile that has come to rest the count must be 0.
+        """
+        from .stability import max_static_slope
+
+        p = self.params
+        slope_deg, above = max_static_slope(self.engine)
+        hits = self.engine.speed_cap_hits()
+        return {"mass_residual_cm3": p.quanta_to_cm3(balance["residual"]),
+                "speed_cap_hits": hits,
+                "speed_cap_hits_per_step": hits / self.step if self.step else 0.0,
+                "max_static_slope_deg": slope_deg,
+                "slope_violations": above}
+
     def summary(self, status: str) -> dict:
         p, balance = self.params, self.engine.mass_balance()
         last = self.rows[-1]
@@ -343,6 +371,7 @@ class _Run:
             "steps": self.step,
             "sim_time_s": self.step * p.dt_s,
             "wall_s": self.wall_before + time.perf_counter() - self.wall0,
+            "cpu_s": self.cpu_before + time.process_time() - self.cpu0,
             "dt_s": p.dt_s,
             "dx_cm": p.dx_cm,
             "lattice_cells": [p.nx, p.ny],
@@ -355,5 +384,6 @@ class _Run:
                 "quanta": balance,
             },
             "final": {k: last[k] for k in ("radius_cm", "apex_height_cm", "mobile_cm3")},
+            "errors": self.error_indicators(balance),
             **({"river": self.river_summary()} if self.tracker else {}),
         }

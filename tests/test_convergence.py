@@ -1,0 +1,79 @@
+"""The convergence experiment's machinery on a tiny pile, and its order fit on known data."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from ca_river.convergence import COLUMNS, Point, observed_order, run_convergence
+
+TINY = {"pile": ("bcii", ["rules.preset=river", "lattice.size_cm=2.4", "run.duration_s=2.5",
+                          "run.snapshot_every_s=2.5", "observe.river=false", "material.saltation_cm=0.2"])}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("conv")
+    points = [Point("pile", 0.2), Point("pile", 0.1), Point("pile", 0.2, seed=2)]
+    return out, run_convergence(out, points, scenes=TINY, progress=None)
+
+
+def test_csv_columns_and_finest_rows(tiny):
+    out, result = tiny
+    with open(out / "convergence.csv", newline="") as fh:
+        reader = csv.DictReader(fh)
+        rows = list(reader)
+    assert reader.fieldnames == COLUMNS
+    # own-seed runs only, one row per quantity and run; the second seed goes to seed_scatter.csv
+    assert {float(r["dx_cm"]) for r in rows} == {0.2, 0.1}
+    quantities = {r["quantity"] for r in rows}
+    assert quantities == {"pile:r_t_exponent", "pile:r_law_ratio", "pile:flank_slope_deg", "pile:mass_residual_cm3"}
+    finest = [r for r in rows if float(r["dx_cm"]) == 0.1]
+    assert len(finest) == len(quantities)
+    for r in finest:
+        assert math.isfinite(float(r["value"])), r
+        assert float(r["error_vs_finest"]) == 0.0, r
+    coarse = {r["quantity"]: r for r in rows if float(r["dx_cm"]) == 0.2}
+    for q, r in coarse.items():
+        fine = next(f for f in finest if f["quantity"] == q)
+        assert float(r["error_vs_finest"]) == pytest.approx(float(r["value"]) - float(fine["value"]))
+    # the errors against the law are value minus the paper's value
+    r = coarse["pile:r_t_exponent"]
+    assert float(r["error_vs_law"]) == pytest.approx(float(r["value"]) - 1 / 3)
+    assert float(coarse["pile:flank_slope_deg"]["error_vs_law"]) == pytest.approx(
+        float(coarse["pile:flank_slope_deg"]["value"]) - 36.5)
+    # each run's own wall time and step count, and its summary's error block
+    for r in rows:
+        assert float(r["wall_s"]) > 0 and int(r["steps"]) > 0 and float(r["dt_s"]) > 0
+    summary = json.loads((out / "runs" / "pile_dx0.1_c0.5" / "summary.json").read_text())
+    assert summary["errors"]["mass_residual_cm3"] == 0.0
+    assert {"speed_cap_hits", "speed_cap_hits_per_step", "max_static_slope_deg", "slope_violations"} <= set(summary["errors"])
+    assert (out / "error_vs_runtime.png").stat().st_size > 0
+
+
+def test_seed_scatter_pairs_the_second_seed_with_the_first(tiny):
+    out, result = tiny
+    scatter = result["scatter"]
+    assert {s["quantity"] for s in scatter} == {r["quantity"] for r in result["rows"]}
+    for s in scatter:
+        assert s["dx_cm"] == 0.2 and s["seed_a"] == 1 and s["seed_b"] == 2
+        if math.isfinite(s["value_a"]) and math.isfinite(s["value_b"]):
+            assert s["scatter"] == pytest.approx(abs(s["value_b"] - s["value_a"]))
+    # two seeds grow two different piles (the rounding is stochastic)
+    r = next(s for s in scatter if s["quantity"] == "pile:r_t_exponent")
+    assert r["value_a"] != r["value_b"]
+
+
+@pytest.mark.parametrize("order", [0.5, 1.0, 2.0, 3.0])
+def test_observed_order_recovers_a_known_order(order):
+    dx = np.array([0.2, 0.141, 0.1, 0.071])
+    err = 0.7 * dx ** order * (-1) ** np.arange(4)      # the sign of an error does not matter
+    assert observed_order(dx, err) == pytest.approx(order, rel=1e-9)
+
+
+def test_observed_order_needs_two_cell_sizes():
+    assert math.isnan(observed_order([0.1, 0.1], [0.01, 0.02]))
+    assert math.isnan(observed_order([0.2, 0.1], [0.01, 0.0]))       # a zero error carries no order
+    assert observed_order([0.2, 0.1, 0.05], [0.04, 0.0, 0.0025]) == pytest.approx(2.0)
