@@ -40,7 +40,7 @@ SCATTER_COLUMNS = ["quantity", "dx_cm", "seed_a", "seed_b", "value_a", "value_b"
 SCENES = {
     "pile": ("bcii", ["rules.preset=river", "lattice.size_cm=7", "run.duration_s=30",
                       "run.snapshot_every_s=30", "observe.river=false"]),
-    "river": ("experiments/scenes/river.toml", ["run.snapshot_every_s=10"]),
+    "river": ("river", ["run.snapshot_every_s=10"]),
 }
 #: Quantities measured on every pile, and those measured only where a river formed.
 PILE_QUANTITIES = ["r_t_exponent", "r_law_ratio", "flank_slope_deg", "mass_residual_cm3"]
@@ -75,9 +75,11 @@ def plan(fast: bool = False) -> list[Point]:
     if fast:
         return ([Point("pile", dx) for dx in (0.2, 0.1, 0.05)] + [Point("pile", 0.1, 0.25)]
                 + [Point("pile", 0.1, seed=2)])
-    pile = [Point("pile", dx) for dx in (0.2, 0.141, 0.1, 0.071, 0.05, 0.035, 0.025)]
-    pile += [Point("pile", 0.1, c) for c in (1.0, 0.25)] + [Point("pile", 0.05, seed=2)]
-    riv = [Point("river", dx) for dx in (0.2, 0.141, 0.1)] + [Point("river", 0.1, seed=1)]
+    # the cell sizes are those a shared 2-core machine ran in about 25 minutes (0.035 and 0.025 cm
+    # would take 3 and 8 times the 0.05 cm pile; the river at 0.071 cm about 5 CPU minutes)
+    pile = [Point("pile", dx) for dx in (0.2, 0.141, 0.1, 0.071, 0.05)]
+    pile += [Point("pile", 0.1, c) for c in (1.0, 0.25)] + [Point("pile", 0.1, seed=2)]
+    riv = [Point("river", dx) for dx in (0.2, 0.141, 0.1)] + [Point("river", 0.141, seed=1)]
     return pile + riv
 
 
@@ -171,7 +173,7 @@ def table(results: list[dict]) -> list[dict]:
                          "steps": res["summary"]["steps"], "quantity": q, "value": float(value),
                          "error_vs_finest": float(value - ref[q]),
                          "error_vs_law": float(value - res["laws"][q.split(":")[1]]),
-                         "courant": point.courant})
+                         "courant": point.courant, "cpu_s": res["summary"].get("cpu_s", math.nan)})
     return rows
 
 
@@ -228,9 +230,13 @@ def run_row(res: dict) -> dict:
             "wall_s": sm["wall_s"], "cpu_s": sm.get("cpu_s", math.nan), **sm["errors"]}
 
 
-def plot(rows: list[dict], out: Path) -> Path:
-    """``error_vs_runtime.png``: |error vs finest| / |finest value| against wall time, log-log,
-    one line per quantity over the cell sizes (crosses: other Courant numbers)."""
+def plot(rows: list[dict], out: Path, clock: str = "cpu_s") -> Path:
+    """``error_vs_runtime.png``: |error vs finest| / |finest value| against run time, log-log,
+    one line per quantity over the cell sizes (crosses: other Courant numbers).
+
+    ``clock`` is ``"cpu_s"`` (the CPU time of the 1-thread run: its wall time on an idle core,
+    the default because the shared machine's load inflates wall time unevenly) or ``"wall_s"``.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -244,8 +250,8 @@ def plot(rows: list[dict], out: Path) -> Path:
 
         def pts(rs):
             good = [r for r in rs if np.isfinite(r["error_vs_finest"]) and r["error_vs_finest"] != 0]
-            good.sort(key=lambda r: r["wall_s"])
-            return [r["wall_s"] for r in good], [abs(r["error_vs_finest"]) / scale for r in good]
+            good.sort(key=lambda r: r[clock])
+            return [r[clock] for r in good], [abs(r["error_vs_finest"]) / scale for r in good]
 
         x, y = pts([r for r in sel if r["courant"] == DEFAULT_COURANT])
         if not x:
@@ -254,7 +260,8 @@ def plot(rows: list[dict], out: Path) -> Path:
         xc, yc = pts([r for r in sel if r["courant"] != DEFAULT_COURANT])
         if xc:
             ax.loglog(xc, yc, "x", ms=6, color=line.get_color())
-    ax.set_xlabel("wall time of the run (s, 1 CPU thread)")
+    ax.set_xlabel({"cpu_s": "CPU time of the run (s, 1 thread: its wall time on an idle core)",
+                   "wall_s": "wall time of the run (s, 1 thread)"}[clock])
     ax.set_ylabel("|error vs finest run| / |finest value|")
     ax.set_title(f"one line per quantity over dx (courant {DEFAULT_COURANT:g}); x: other courant", fontsize=8)
     ax.legend(fontsize=6, loc="best")
@@ -305,6 +312,6 @@ def report(result: dict) -> str:
                      + (f"; seed scatter {sc['scatter']:.3g} at dx {sc['dx_cm']:g}" if sc else ""))
         for r in sorted((r for r in rows if r["quantity"] == q), key=lambda r: (-r["dx_cm"], -r["courant"])):
             lines.append(f"  dx {r['dx_cm']:<6g} courant {r['courant']:<5g} dt {r['dt_s'] * 1e3:6.3f} ms "
-                         f"wall {r['wall_s']:7.1f} s  value {r['value']:10.4g}  vs finest {r['error_vs_finest']:+10.3g}"
+                         f"wall {r['wall_s']:7.1f} s cpu {r['cpu_s']:7.1f} s  value {r['value']:10.4g}  vs finest {r['error_vs_finest']:+10.3g}"
                          f"  vs law {r['error_vs_law']:+10.3g}")
     return "\n".join(lines)

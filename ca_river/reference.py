@@ -154,6 +154,7 @@ class ReferenceStepper:
         self.flight = zero.copy() if self.use_flight else None
         self.total_in = 0
         self.total_out = 0
+        self.total_cap = 0          # cell-steps where the speed cap vmax bound (a diagnostic)
         self.step_count = 0
         self.scratch: dict[str, np.ndarray] = {}
 
@@ -202,6 +203,13 @@ class ReferenceStepper:
         """Set the (injected, outflow) counters, e.g. to those of an engine being checked."""
         self.total_in = int(injected)
         self.total_out = int(outflow)
+
+    def speed_cap_hits(self) -> int:
+        """Cell-steps where gravity would have pushed a layer past ``vmax`` (as the engine counts them)."""
+        return int(self.total_cap)
+
+    def set_speed_cap_hits(self, hits: int) -> None:
+        self.total_cap = int(hits)
 
     def mass_balance(self) -> dict[str, int]:
         """Exact mass bookkeeping in quanta: injected = on lattice + outflow + residual."""
@@ -312,6 +320,7 @@ class ReferenceStepper:
         else:
             brake = p.friction
         speed = np.where(flying, speed, speed - brake)
+        self.total_cap += int((go & (speed > p.vmax)).sum())
         speed = np.minimum(np.maximum(speed, 0), p.vmax)
         # no static friction holds a surface steeper than Phi0: the layer starts to roll
         speed = np.where((surface > rest) & (speed < p.stop_speed), p.stop_speed, speed)

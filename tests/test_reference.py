@@ -33,6 +33,7 @@ def _attach(eng):
     ref = ReferenceStepper(eng.p)
     ref.load_state(eng.state())
     ref.set_counters(*eng.counters())
+    ref.set_speed_cap_hits(eng.speed_cap_hits())
     ref.step_count = eng.step_count
     return ref
 
@@ -56,6 +57,7 @@ def _step_both_and_compare(eng, ref, steps):
         bad = [k for k in a if a[k].dtype != b[k].dtype or not np.array_equal(a[k], b[k])]
         assert not bad, f"step {eng.step_count - 1} (+{n}): {bad} differ; first in {_first_difference(eng, ref)}"
         assert eng.counters() == ref.counters(), f"step {eng.step_count - 1}: counters differ"
+        assert eng.speed_cap_hits() == ref.speed_cap_hits(), f"step {eng.step_count - 1}: speed-cap hits differ"
         assert eng.step_count == ref.step_count
         fell |= bool((ref.static < before).any())
         rose |= bool((ref.static > before).any())
@@ -118,6 +120,7 @@ def test_reference_matches_engine_from_a_random_state(sets):
     out_before = ref.counters()[1]
     fell, rose = _step_both_and_compare(eng, ref, 30)
     assert fell and rose, "the window should see both release and settling"
+    assert ref.speed_cap_hits() > 0, "the window should see the speed cap bind (fast layers on steep spikes)"
     if p.boundary == "bcii":
         assert ref.counters()[1] > out_before, "mass should have left the open table"
 

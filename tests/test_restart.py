@@ -15,7 +15,7 @@ from conftest import run_cli
 
 SETS = ["--set", "run.duration_s=8", "--set", "lattice.size_cm=3", "--set", "run.checkpoint_every_s=1",
         "--set", "run.snapshot_every_s=2", "--set", "source.flux_cm3_s=0.8", "--quiet"]
-WALL_KEYS = {"wall_s"}
+WALL_KEYS = {"wall_s", "cpu_s"}
 
 
 def _start(out, threads):
