@@ -8,8 +8,9 @@ step, ``dt = courant * dx / vmax``):
   against time, its flank slope and its mass residual are measurable on any pile, so it
   can be run down to fine cells.
 - ``river``: ``experiments/scenes/river.toml``, a revolving river. The river's quantities
-  (measured by :func:`ca_river.kinematics.measure_run`) exist only where a river formed in
-  the run; where none did, their value is NaN.
+  (measured by :func:`ca_river.kinematics.measure_run`; ``omega_law_ratio`` takes the
+  measured helicoid jump as delta_r, ``omega_law_ratio_runout`` the scene's run-out) exist
+  only where a river formed in the run; where none did, their value is NaN.
 
 Each quantity's error is taken against the finest run of its scene (the smallest cell,
 then the smallest Courant number, at the scene's own seed) and against the paper's law.
@@ -44,7 +45,8 @@ SCENES = {
 }
 #: Quantities measured on every pile, and those measured only where a river formed.
 PILE_QUANTITIES = ["r_t_exponent", "r_law_ratio", "flank_slope_deg", "mass_residual_cm3"]
-RIVER_QUANTITIES = ["omega_r_exponent", "omega_t_exponent", "omega_law_ratio", "river_slope_deg",
+RIVER_QUANTITIES = ["omega_r_exponent", "omega_t_exponent", "omega_law_ratio", "omega_law_ratio_runout",
+                    "river_slope_deg",
                     "far_slope_deg", "delta_r_cm"]
 DEFAULT_COURANT = SCHEMA["numerics"]["courant"].default
 
@@ -76,7 +78,7 @@ def plan(fast: bool = False) -> list[Point]:
         return ([Point("pile", dx) for dx in (0.2, 0.1, 0.05)] + [Point("pile", 0.1, 0.25)]
                 + [Point("pile", 0.1, seed=2)])
     # the cell sizes are those a shared 2-core machine ran in about 25 minutes (0.035 and 0.025 cm
-    # would take 3 and 8 times the 0.05 cm pile; the river at 0.071 cm about 5 CPU minutes)
+    # would take 3 and 8 times the 0.05 cm pile's CPU; the river at 0.071 cm about 4 CPU minutes)
     pile = [Point("pile", dx) for dx in (0.2, 0.141, 0.1, 0.071, 0.05)]
     pile += [Point("pile", 0.1, c) for c in (1.0, 0.25)] + [Point("pile", 0.1, seed=2)]
     riv = [Point("river", dx) for dx in (0.2, 0.141, 0.1)] + [Point("river", 0.141, seed=1)]
@@ -139,7 +141,7 @@ def laws(scene: dict) -> dict:
     mat = scene["material"]
     return {"r_t_exponent": 1 / 3, "r_law_ratio": 1.0, "flank_slope_deg": mat["rest_angle_deg"],
             "mass_residual_cm3": 0.0, "omega_r_exponent": -2.0, "omega_t_exponent": -2 / 3,
-            "omega_law_ratio": 1.0, "river_slope_deg": mat["stop_angle_deg"],
+            "omega_law_ratio": 1.0, "omega_law_ratio_runout": 1.0, "river_slope_deg": mat["stop_angle_deg"],
             "far_slope_deg": mat["rest_angle_deg"], "delta_r_cm": mat["runout_cm"]}
 
 
@@ -230,13 +232,17 @@ def run_row(res: dict) -> dict:
             "wall_s": sm["wall_s"], "cpu_s": sm.get("cpu_s", math.nan), **sm["errors"]}
 
 
-def plot(rows: list[dict], out: Path, clock: str = "cpu_s") -> Path:
+def plot(rows: list[dict], out: Path, clock: str = "cpu_s", scatter: list[dict] | None = None) -> Path:
     """``error_vs_runtime.png``: |error vs finest| / |finest value| against run time, log-log,
     one line per quantity over the cell sizes (crosses: other Courant numbers).
 
     ``clock`` is ``"cpu_s"`` (the CPU time of the 1-thread run: its wall time on an idle core,
     the default because the shared machine's load inflates wall time unevenly) or ``"wall_s"``.
+    A dotted line marks a quantity's seed-to-seed scatter (from ``scatter``), on the same scale.
+    Quantities with no nonzero error (the mass residual; a river quantity measured at one cell
+    size only) have no line.
     """
+    spread = {s["quantity"]: s["scatter"] for s in scatter or []}
     import matplotlib
 
     matplotlib.use("Agg")
@@ -257,13 +263,16 @@ def plot(rows: list[dict], out: Path, clock: str = "cpu_s") -> Path:
         if not x:
             continue
         line, = ax.loglog(x, y, "o-", ms=4, label=q)
+        if np.isfinite(spread.get(q, math.nan)) and spread[q] > 0:
+            ax.axhline(spread[q] / scale, color=line.get_color(), ls=":", lw=0.8)
         xc, yc = pts([r for r in sel if r["courant"] != DEFAULT_COURANT])
         if xc:
             ax.loglog(xc, yc, "x", ms=6, color=line.get_color())
     ax.set_xlabel({"cpu_s": "CPU time of the run (s, 1 thread: its wall time on an idle core)",
                    "wall_s": "wall time of the run (s, 1 thread)"}[clock])
     ax.set_ylabel("|error vs finest run| / |finest value|")
-    ax.set_title(f"one line per quantity over dx (courant {DEFAULT_COURANT:g}); x: other courant", fontsize=8)
+    ax.set_title(f"one line per quantity over dx (courant {DEFAULT_COURANT:g}); x: other courant; "
+                 "dotted: seed-to-seed scatter", fontsize=8)
     ax.legend(fontsize=6, loc="best")
     fig.tight_layout()
     path = Path(out) / "error_vs_runtime.png"
@@ -297,7 +306,7 @@ def run_convergence(out: Path, points: list[Point] | None = None, scenes: dict |
     write_csv(out / "runs.csv", RUN_COLUMNS, [run_row(res) for res in results])
     scatter = seed_scatter(results)
     write_csv(out / "seed_scatter.csv", SCATTER_COLUMNS, scatter)
-    plot(rows, out)
+    plot(rows, out, scatter=scatter)
     return {"rows": rows, "orders": orders(rows), "scatter": scatter, "results": results}
 
 
