@@ -45,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true")
 
     exp = sub.add_parser("experiment", help="run a named experiment")
-    exp.add_argument("name", choices=("stability", "kinematics", "hele-shaw", "phase-diagram"))
+    exp.add_argument("name", choices=("stability", "kinematics", "hele-shaw", "phase-diagram", "convergence"))
     exp.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME)")
     exp.add_argument("--fast", action="store_true", help="leave out the slowest cases (phase-diagram, hele-shaw: tiny scenes)")
     exp.add_argument("--executor", choices=("local", "dask"), default="local", help="phase-diagram, hele-shaw: the sweep's executor")
@@ -58,6 +58,8 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument("--duration", type=float, default=None, help="hele-shaw: simulated seconds per heap (default 300)")
     exp.add_argument("--phase-diagram", type=Path, default=None, metavar="CSV",
                      help="hele-shaw: a phase_diagram.csv whose r2 and r3 lines are overlaid")
+    exp.add_argument("--threads", type=int, default=None,
+                     help="CPU threads of each run (convergence only; default 1, so wall times compare)")
 
     sub.add_parser("scenes", help="list the built-in scenes")
     keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
@@ -137,6 +139,18 @@ def _dispatch(args) -> int:
         return 0
     if args.command == "experiment" and args.name == "hele-shaw":
         return _hele_shaw(args)
+    if args.command == "experiment" and args.name == "convergence":
+        from .convergence import plan, report, run_convergence
+        from .runner import check_out_dir
+
+        if args.threads is not None and args.threads < 1:
+            raise SceneError(f"--threads must be at least 1, not {args.threads}.")
+        out = args.out or Path("runs") / args.name
+        check_out_dir(out, force=True)
+        result = run_convergence(out, plan(fast=args.fast), threads=args.threads or 1)
+        print(report(result))
+        print(f"{out / 'convergence.csv'}")
+        return 0
     if args.command == "experiment":
         from .runner import check_out_dir
         from .stability import run_stability
