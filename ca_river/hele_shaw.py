@@ -276,11 +276,14 @@ def summarise(series: dict, scene: dict, dx_cm: float) -> dict:
 
 
 def plot_spatiotemporal(path, time_s, x_cm, surface_cm, line_cm: float, t_ci_s: float | None = None,
-                        title: str = "") -> None:
+                        title: str = "", foot_cm=None, zoom_s: float = 15.0) -> None:
     """The paper's Fig. 9: sand (light) and air (dark) along the reading line, x across, time down.
 
-    ``surface_cm`` is (samples, cells along x): the gap-mean surface h + m at each sample.
-    The transition, when found, is marked by a line and its x_ci.
+    ``surface_cm`` is (samples, cells along x): the surface h + m at each sample. The
+    transition, when found, is marked by a line. With ``foot_cm`` a second panel shows
+    the foot's advance in a ``zoom_s`` window early in the run and one at its end, where
+    smooth growth and the ladder can be told apart (on the whole diagram every step is
+    a cell or less).
     """
     import matplotlib
 
@@ -289,7 +292,9 @@ def plot_spatiotemporal(path, time_s, x_cm, surface_cm, line_cm: float, t_ci_s: 
 
     t = np.asarray(time_s)
     sand = np.asarray(surface_cm) >= line_cm
-    fig, ax = plt.subplots(figsize=(5.0, 6.5))
+    panels = 2 if foot_cm is not None else 1
+    fig, axes = plt.subplots(1, panels, figsize=(5.0 + 3.5 * (panels - 1), 6.5), squeeze=False)
+    ax = axes[0, 0]
     ax.imshow(sand, aspect="auto", cmap="cividis", interpolation="nearest",
               extent=(0.0, float(x_cm[-1] + (x_cm[1] - x_cm[0]) / 2), float(t[-1]), float(t[0])))
     if t_ci_s is not None and math.isfinite(t_ci_s):
@@ -299,6 +304,19 @@ def plot_spatiotemporal(path, time_s, x_cm, surface_cm, line_cm: float, t_ci_s: 
     ax.set_xlabel("distance from the side wall x (cm)")
     ax.set_ylabel("time t (s)")
     ax.set_title(title or f"sand (light) and air along a line {line_cm:g} cm above the base", fontsize=9)
+    if foot_cm is not None:
+        foot = np.asarray(foot_cm)
+        zx = axes[0, 1]
+        early = max(float(t[0]) + 2.0, 0.5 * (t_ci_s if t_ci_s is not None and math.isfinite(t_ci_s) else 10.0))
+        for start, colour in ((early, "tab:blue"), (float(t[-1]) - zoom_s, "tab:red")):
+            sel = (t >= start) & (t <= start + zoom_s)
+            if sel.sum() > 1:
+                zx.step(t[sel] - start, foot[sel] - foot[sel][0], where="post", color=colour,
+                        label=f"t = {start:.0f}-{start + zoom_s:.0f} s (x from {foot[sel][0]:.1f} cm)")
+        zx.set_xlabel("time into the window (s)")
+        zx.set_ylabel("foot's advance (cm)")
+        zx.set_title("the foot, early and late: smooth growth, then steps", fontsize=9)
+        zx.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

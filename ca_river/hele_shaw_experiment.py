@@ -118,6 +118,13 @@ def plot_hele_shaw(path: Path, rows: list[dict], phase_diagram: Path | None = No
         ax.plot(x, f, "o", color=colour, alpha=0.45, ms=4)
         fl = sorted(set(f))
         ax.plot([x[f == v].mean() for v in fl], fl, "-", color=colour, lw=1.6, label=f"model, w = {gap * 10:g} mm")
+        feed = [(float(r["flux_cm3_s"]), float(r["x_ci_feed_cm"])) for r in rows
+                if float(r["gap_cm"]) == gap and r.get("x_ci_feed_cm", "") != ""]
+        if feed:
+            f2, x2 = np.array(feed).T
+            fl2 = sorted(set(f2))
+            ax.plot([x2[f2 == v].mean() for v in fl2], fl2, "--", color=colour, lw=1.0,
+                    label="  (toe no longer fed)" if gap == gaps[0] else None)
     ax.plot([PAPER_POINT["x_ci_cm"]] * 2, PAPER_POINT["flux_cm3_s"], "k-", lw=3, alpha=0.6,
             label="paper, w = 4 mm (F as caption / text)")
     if phase_diagram is not None and Path(phase_diagram).is_file():

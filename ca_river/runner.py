@@ -233,7 +233,7 @@ class _Run:
         write_npz(self.out / CHECKPOINT, step=np.int64(self.step), injected=np.int64(injected),
                   outflow=np.int64(outflow), speed_cap_hits=np.int64(self.engine.speed_cap_hits()), rows=table.reshape(-1, len(self.columns)),
                   scene_toml=np.array(self.scene_text), tracker=np.array(tracker),
-                  profiles=np.array(self.profiles, dtype=np.float64).reshape(len(self.profiles), -1),
+                  profiles=np.array(self.profiles if self.hele_shaw else [], dtype=np.float64),
                   wall_s=np.float64(self.wall_before + time.perf_counter() - self.wall0),
                   cpu_s=np.float64(self.cpu_before + time.process_time() - self.cpu0),
                   **{f"state_{k}": v for k, v in state.items()})
@@ -358,7 +358,8 @@ class _Run:
         title = (f"w = {hs['gap_cm']:g} cm, F = {self.scene['source']['flux_cm3_s']:g} cm$^3$/s: "
                  + (f"x_ci = {hs['x_ci_cm']:.1f} cm" if math.isfinite(hs["x_ci_cm"]) else "no transition"))
         hele_shaw.plot_spatiotemporal(self.out / "spatiotemporal.png", t, x, surface,
-                                      self.scene["observe"]["line_height_cm"], hs["t_ci_s"], title)
+                                      self.scene["observe"]["line_height_cm"], hs["t_ci_s"], title,
+                                      foot_cm=[r["foot_x_cm"] for r in self.rows])
 
     # -- the loop ---------------------------------------------------------------------
     def execute(self) -> dict:

@@ -124,3 +124,39 @@ def test_bad_hele_shaw_cells_are_refused_in_one_sentence(tmp_path, sets, words):
     assert res.returncode == 2
     assert words in res.stderr and res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_a_killed_hele_shaw_run_resumes_bit_identical(tmp_path):
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from ca_river.io import read_npz
+
+    sets = ["--set", "run.duration_s=6", "--set", "lattice.size_cm=5", "--set", "run.checkpoint_every_s=1", "--quiet"]
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    assert run_cli("run", "hele_shaw", "--out", str(whole), *sets).returncode == 0
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    proc = subprocess.Popen([sys.executable, "-m", "ca_river.cli", "run", "hele_shaw", "--out", str(killed), *sets],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        try:
+            if int(read_npz(killed / "checkpoint.npz")["step"]) >= 900:
+                break
+        except (OSError, KeyError, ValueError):
+            pass
+        assert proc.poll() is None, "the run ended before the kill point"
+        time.sleep(0.01)
+    proc.kill()
+    proc.wait()
+    res = run_cli("run", "--resume", str(killed), "--quiet")
+    assert res.returncode == 0, res.stderr
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (whole, killed))
+    for s in (a, b):
+        s.pop("wall_s"), s.pop("cpu_s", None)
+    assert a == b
+    assert (whole / "timeseries.csv").read_text() == (killed / "timeseries.csv").read_text()
+    sa, sb = np.load(whole / "spatiotemporal.npz"), np.load(killed / "spatiotemporal.npz")
+    assert all(np.array_equal(sa[k], sb[k]) for k in sa.files)
