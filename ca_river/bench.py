@@ -31,9 +31,39 @@ BYTES_PER_CELL_STEP = (4 + 4 + 8 + 8 + 4) + (4 + 4 + 8 + 8) + (4 + 4 + 8 + 8 + 4
 NUMPY_BYTES_PER_CELL = 600
 
 
-def _scene_for(n: int, dx_cm: float = 0.1) -> dict:
+def _scene_for(n: int, dx_cm: float = 0.1, serial_max_cells: int = 0) -> dict:
     return resolve_scene({"lattice": {"size_cm": n * dx_cm, "dx_cm": dx_cm},
-                          "source": {"flux_cm3_s": 1.0}, "run": {"seed": 7}})
+                          "source": {"flux_cm3_s": 1.0}, "run": {"seed": 7},
+                          "numerics": {"serial_max_cells": serial_max_cells}})
+
+
+def small_lattice_rows(sizes=(16, 32, 64, 128), progress=print) -> list[dict]:
+    """Microseconds per step on small lattices: one launch per step against 64 serial steps per launch (CPU)."""
+    from .engine import Engine
+
+    import taichi as ti
+
+    rows = []
+    for n in sizes:
+        per_step = {}
+        for mode, serial in (("launch", 0), ("serial", n * n)):
+            params = make_params(_scene_for(n, serial_max_cells=serial))
+            eng = Engine(params)
+            eng.load_state(busy_state(params))
+            eng.advance(64)
+            ti.sync()
+
+            def steps(k):
+                eng.advance(k)
+                ti.sync()
+
+            per_step[mode] = 1e6 / (_median_rate(steps, 1, min_time=0.2))
+        row = {"lattice": f"{n}x{n}", "cells": n * n, "launch_per_step_us": per_step["launch"],
+               "serial_per_step_us": per_step["serial"], "serial_speedup": per_step["launch"] / per_step["serial"]}
+        rows.append(row)
+        progress(f"{row['lattice']:>10} {row['launch_per_step_us']:12.1f} {row['serial_per_step_us']:12.1f} "
+                 f"{row['serial_speedup']:8.2f}x")
+    return rows
 
 
 def busy_state(params, seed: int = 7) -> dict[str, np.ndarray]:
@@ -183,7 +213,12 @@ def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | N
         }
         rows.append(row)
         progress(format_row(row))
+    small = []
+    if arch_used in ("x64", "arm64"):
+        progress(f"{'small':>10} {'launch/step us':>12} {'serial us':>12} {'speed-up':>8}   (numerics.serial_max_cells)")
+        small = small_lattice_rows(progress=progress)
     machine = {"arch": arch_used, "threads": threads or os.cpu_count(), "launch_overhead_us": launch,
+               "small_lattices": small,
                "compile_cold_s": compile_seconds("cpu" if arch_used in ("x64", "arm64") else arch_used, False),
                "compile_cached_s": compile_seconds("cpu" if arch_used in ("x64", "arm64") else arch_used, True)}
     return {"rows": rows, "machine": machine}

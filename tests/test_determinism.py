@@ -42,7 +42,12 @@ def _assert_same(a, b):
 
 
 def test_one_and_two_threads_give_the_same_bits(tmp_path):
-    _assert_same(_run(tmp_path, "t1", "--threads", "1"), _run(tmp_path, "t2", "--threads", "2"))
+    # the 900-cell lattice would run serially (numerics.serial_max_cells): force the parallel
+    # launches here, and compare both with the serial run
+    parallel = ["--set", "numerics.serial_max_cells=0"]
+    t1 = _run(tmp_path, "t1", "--threads", "1", *parallel)
+    _assert_same(t1, _run(tmp_path, "t2", "--threads", "2", *parallel))
+    _assert_same(t1, _run(tmp_path, "serial", "--threads", "2"))
 
 
 def _vulkan_works():
@@ -57,7 +62,7 @@ def _vulkan_works():
 
 @pytest.mark.skipif(not _vulkan_works(), reason="no Vulkan device (install mesa-vulkan-drivers libvulkan1 for the software one)")
 def test_cpu_and_vulkan_give_the_same_bits(tmp_path):
-    cpu = _run(tmp_path, "cpu", "--arch", "cpu")
+    cpu = _run(tmp_path, "cpu", "--arch", "cpu")      # serial on the CPU (a small lattice), parallel on Vulkan
     vk = _run(tmp_path, "vk", "--arch", "vulkan")
     assert json.loads((vk / "summary.json").read_text())["arch"] == "vulkan"
     _assert_same(cpu, vk)
