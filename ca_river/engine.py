@@ -1,4 +1,6 @@
-"""The Taichi height-field engine: one kernel launch per step, integer state, gather form.
+"""The Taichi height-field engine: integer state, gather form, one kernel launch per step
+(or, for a small lattice on the CPU, 64 steps per launch in serial loops: the same bits,
+without the per-launch and per-pass thread synchronisation that bounds small lattices).
 
 State per cell (all integers, see :mod:`ca_river.params` for the units):
 

@@ -108,7 +108,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "numerics": {
         "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
         "skip_frozen": Key(True, bool, "-", "skip 16x16 blocks where nothing moved (the result is the same bit for bit)"),
-        "serial_max_cells": Key(1024, int, "cells", "on the CPU, lattices of at most this many cells run 64 steps per launch in serial loops (launch-bound otherwise; the same bits either way); 0: never", 0, 2**31 - 1),
+        "serial_max_cells": Key(4096, int, "cells", "on the CPU, lattices of at most this many cells run 64 steps per launch in serial loops (on 2 cores 10x faster at 16^2, 1.4x at 64^2: ca-river bench; the same bits either way); 0: never", 0, 2**31 - 1),
         "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell", 8, 65536),
     },
 }
@@ -280,6 +280,11 @@ def _check_consistency(scene: dict) -> None:
     if hele_shaw and across < 1:
         raise SceneError(f"boundary.gap_cm = {bnd['gap_cm']:g} is narrower than one cell (lattice.dx_cm = {lat['dx_cm']:g}); "
                          "use a finer cell or a wider gap.")
+    if hele_shaw and abs(bnd["gap_cm"] / lat["dx_cm"] - across) > 1e-6 * across:
+        # the flux per unit width is the gap's whole effect: a rounded gap would silently change it
+        raise SceneError(f"boundary.gap_cm = {bnd['gap_cm']:g} is not a whole number of cells of lattice.dx_cm = "
+                         f"{lat['dx_cm']:g}: the lattice would model a {across * lat['dx_cm']:g} cm gap; "
+                         "choose a gap that is a multiple of the cell size.")
     cells = cells_side * across
     need = cells * BYTES_PER_CELL
     avail = available_memory_bytes()

@@ -114,6 +114,7 @@ def test_the_experiment_writes_its_table_and_figure(tmp_path):
 
 @pytest.mark.parametrize("sets, words", [
     (["boundary.gap_cm=0.04"], "narrower than one cell"),
+    (["boundary.gap_cm=0.45"], "not a whole number of cells"),
     (["boundary.pour_at_cm=30"], "beyond the cell's open end"),
 ])
 def test_bad_hele_shaw_cells_are_refused_in_one_sentence(tmp_path, sets, words):
