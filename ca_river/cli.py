@@ -212,6 +212,8 @@ def _dispatch(args) -> int:
             raise SceneError(f"the {args.arch} device refused this lattice (too many cells for one dispatch); "
                              "use a smaller lattice or --arch cpu.") from None
         raise
+    for warning in summary.get("errors", {}).get("warnings", []):
+        print(f"ca-river: warning: {warning}", file=sys.stderr)
     mass = summary["mass"]
     print(f"{out}: {summary['steps']} steps, {summary['sim_time_s']:.1f} s simulated in {summary['wall_s']:.1f} s on {summary['arch']}; "
           f"radius {summary['final']['radius_cm']:.2f} cm; mass injected {mass['injected_cm3']:.3f} cm^3, "

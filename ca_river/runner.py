@@ -30,6 +30,9 @@ RIVER_COLUMNS = ["river_azimuth_deg", "omega_rad_s", "river_share", "foot_flux_c
 DERIVED_COLUMNS = ["stopup_front_cm_s", "regime"]
 #: Columns of a Hele-Shaw cell (boundary.kind = hele_shaw), where radius_cm is the heap's length on the base.
 HELE_SHAW_COLUMNS = ["foot_x_cm", "flow_reach_cm", "stopup_front"]
+#: Speed-cap hits per step above which a run is flagged: well-behaved runs show at most
+#: about 0.3, runs in the saltation rule's fast state 1-8 (docs/model.md).
+SPEED_CAP_WARNING = 0.5
 
 
 def check_out_dir(out: Path, force: bool = False, resume: bool = False) -> None:
@@ -411,18 +414,28 @@ class _Run:
         - ``max_static_slope_deg`` and ``slope_violations``: the steepest static slope at the last
           step and how many static cells are steeper than their own Phi0 there. While the funnel
           still pours, cells above Phi0 are failing cells about to release (a few are expected);
-          on a pile that has come to rest the count must be 0.
+          on a pile that has come to rest the count must be 0;
+        - ``warnings``: sentences about indicators outside their normal range (the command line
+          prints them), e.g. speed-cap hits above :data:`SPEED_CAP_WARNING` per step.
         """
         from .stability import max_static_slope
 
         p = self.params
         slope_deg, above = max_static_slope(self.engine)
         hits = self.engine.speed_cap_hits()
+        per_step = hits / self.step if self.step else 0.0
+        warnings = []
+        if per_step > SPEED_CAP_WARNING:
+            warnings.append(
+                f"the speed cap bound {per_step:.2f} times per step (at most about 0.3 in well-behaved runs): "
+                "the saltation rule is probably in its fast state, which flattens the flank; results at this "
+                "cell size and jet footprint are suspect (docs/model.md, 'The saltation rule has two states').")
         return {"mass_residual_cm3": p.quanta_to_cm3(balance["residual"]),
                 "speed_cap_hits": hits,
-                "speed_cap_hits_per_step": hits / self.step if self.step else 0.0,
+                "speed_cap_hits_per_step": per_step,
                 "max_static_slope_deg": slope_deg,
-                "slope_violations": above}
+                "slope_violations": above,
+                "warnings": warnings}
 
     def summary(self, status: str) -> dict:
         p, balance = self.params, self.engine.mass_balance()

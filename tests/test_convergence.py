@@ -77,3 +77,20 @@ def test_observed_order_needs_two_cell_sizes():
     assert math.isnan(observed_order([0.1, 0.1], [0.01, 0.02]))
     assert math.isnan(observed_order([0.2, 0.1], [0.01, 0.0]))       # a zero error carries no order
     assert observed_order([0.2, 0.1, 0.05], [0.04, 0.0, 0.0025]) == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("jet_radius, warned", [(0.15, False), (0.25, True)])
+def test_the_saltation_fast_state_is_flagged_not_silent(tmp_path, jet_radius, warned):
+    # a wider jet footprint at the default cell puts the saltation rule in its fast,
+    # flank-flattening state (docs/model.md): the run must say so
+    from conftest import run_cli
+
+    out = tmp_path / "run"
+    res = run_cli("run", "bcii", "--out", str(out), "--quiet", "--threads", "1", "--set", "rules.preset=river",
+                  "--set", "lattice.size_cm=5", "--set", "run.duration_s=10", "--set", "observe.river=false",
+                  "--set", f"source.jet_radius_cm={jet_radius}")
+    assert res.returncode == 0, res.stderr
+    errors = json.loads((out / "summary.json").read_text())["errors"]
+    assert (errors["speed_cap_hits_per_step"] > 0.5) == warned
+    assert bool(errors["warnings"]) == warned
+    assert ("ca-river: warning: the speed cap bound" in res.stderr) == warned
