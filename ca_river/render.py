@@ -38,6 +38,22 @@ def render_frame(snapshot: dict, path: Path) -> None:
     mobile = snapshot["mobile_cm"].astype(float)
     dx = float(snapshot["dx_cm"])
     n_i, n_j = static.shape
+    if n_j * 8 <= n_i:
+        # a Hele-Shaw cell: what the camera sees through the front plate, x from the side wall
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        x = (np.arange(n_i) + 0.5) * dx
+        ax.fill_between(x, 0, static[:, 0], color="tan", lw=0, step="mid")
+        ax.fill_between(x, static[:, 0], static[:, 0] + mobile[:, 0], color="orangered", lw=0, step="mid")
+        ax.set_xlim(0, n_i * dx)
+        ax.set_ylim(0, max(float(static.max()) * 1.1, 0.5))
+        ax.set_aspect("equal")
+        ax.set_xlabel("distance from the side wall x (cm)")
+        ax.set_ylabel("h (cm)")
+        ax.set_title(f"t = {float(snapshot['time_s']):.1f} s, front plate (orange: flowing grains)", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(path, dpi=80)
+        plt.close(fig)
+        return
     extent = [-(n_j * dx) / 2, (n_j * dx) / 2, -(n_i * dx) / 2, (n_i * dx) / 2]
     fig, (top, side) = plt.subplots(2, 1, figsize=(5, 6.4), gridspec_kw={"height_ratios": [3.2, 1]})
     top.imshow(hillshade(static + mobile, dx).T, cmap="gray", origin="lower", extent=extent, vmin=0, vmax=1)
