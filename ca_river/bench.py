@@ -7,7 +7,6 @@ machine's speed varies from run to run.
 
 from __future__ import annotations
 
-import json
 import os
 import statistics
 import subprocess

@@ -27,7 +27,8 @@ import numpy as np
 
 from . import river
 from .io import read_npz, write_csv
-from .kinematics import _read_series, measure_run
+from .io import read_timeseries
+from .kinematics import measure_run
 from .runner import read_status, run_scene
 from .scene import SCHEMA, dumps_scene, load_scene
 
@@ -119,7 +120,7 @@ def measure_pile(run_dir: Path) -> dict:
 
     run_dir = Path(run_dir)
     scene, _ = load_scene(str(run_dir / "scene.toml"))
-    ts = _read_series(run_dir)
+    ts = read_timeseries(run_dir)
     t, r = ts["time_s"], ts["radius_cm"]
     late = (t >= t[-1] / 3) & (r > 0) & (t > 0)
     exponent = float(np.polyfit(np.log(t[late]), np.log(r[late]), 1)[0]) if late.sum() >= 3 else math.nan

@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import SceneError
 from .hele_shaw import summarise
-from .io import write_csv
+from .io import read_timeseries, write_csv
 from .scene import load_scene
 from .sweep import Sweep, run_sweep
 
@@ -80,10 +80,7 @@ def measure_cell(run_dir: Path) -> dict:
     run_dir = Path(run_dir)
     try:
         scene, _ = load_scene(str(run_dir / "scene.toml"))
-        with open(run_dir / "timeseries.csv", newline="") as fh:
-            rows = list(csv.DictReader(fh))
-        series = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
-        return summarise(series, scene, scene["lattice"]["dx_cm"])
+        return summarise(read_timeseries(run_dir), scene, scene["lattice"]["dx_cm"])
     except (OSError, KeyError, ValueError, IndexError, SceneError):
         return {}
 

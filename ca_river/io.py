@@ -78,3 +78,21 @@ def read_npz(path: Path) -> dict[str, np.ndarray]:
     """Load an .npz written by :func:`write_npz`, refusing pickled content."""
     with np.load(path, allow_pickle=False) as data:
         return {k: data[k] for k in data.files}
+
+
+def read_timeseries(run_dir) -> dict:
+    """The columns of a run's ``timeseries.csv`` as arrays: text for ``regime``, floats
+    otherwise (NaN for an empty cell). Refuses an empty file in one sentence."""
+    from .errors import SceneError
+
+    with open(Path(run_dir) / "timeseries.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise SceneError(f"{run_dir}/timeseries.csv has no rows.")
+    out = {}
+    for key in rows[0]:
+        if key == "regime":
+            out[key] = np.array([r[key] for r in rows])
+        else:
+            out[key] = np.array([float(r[key]) if r[key] not in ("", "nan") else np.nan for r in rows])
+    return out

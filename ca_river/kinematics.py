@@ -10,7 +10,6 @@ river and far from it, and theta_c where the crater's crest begins behind the ri
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from pathlib import Path
@@ -18,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import river
-from .io import read_npz, write_csv
+from .io import read_npz, read_timeseries, write_csv
 from .scene import load_scene
 
 COLUMNS = ["flux_cm3_s", "seed", "boundary", "direction", "revolutions", "omega_r_exponent", "omega_t_exponent",
@@ -26,23 +25,11 @@ COLUMNS = ["flux_cm3_s", "seed", "boundary", "direction", "revolutions", "omega_
            "run_dir"]
 
 
-def _read_series(run_dir: Path) -> dict[str, np.ndarray]:
-    with open(run_dir / "timeseries.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    out = {}
-    for key in rows[0]:
-        if key == "regime":
-            out[key] = np.array([r[key] for r in rows])
-        else:
-            out[key] = np.array([float(r[key]) if r[key] not in ("", "nan") else np.nan for r in rows])
-    return out
-
-
 def measure_run(run_dir: Path) -> dict:
     """The kinematic row of one finished run folder (see :data:`COLUMNS`)."""
     run_dir = Path(run_dir)
     scene, _ = load_scene(str(run_dir / "scene.toml"))
-    ts = _read_series(run_dir)
+    ts = read_timeseries(run_dir)
     flux = scene["source"]["flux_cm3_s"]
     t, r, az, omega = ts["time_s"], ts["radius_cm"], ts["river_azimuth_deg"], ts["omega_rad_s"]
     continuous = ts["regime"] == "continuous"

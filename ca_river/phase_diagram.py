@@ -22,7 +22,6 @@ and r3 (:func:`ca_river.regimes.transition_radii`). Written into ``--out``:
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,7 +30,7 @@ import numpy as np
 
 from . import regimes, stopup, topography
 from .errors import SceneError
-from .io import read_npz, write_csv
+from .io import read_npz, read_timeseries, write_csv
 from .scene import load_scene
 
 PHASE_COLUMNS = ["flux_cm3_s", "seed", "r1_cm", "r2_cm", "r3_cm"]
@@ -109,21 +108,6 @@ def run_phase_diagram(out: Path, plan: Plan = FULL, *, executor: str = "local", 
 
 # --------------------------------------------------------------------------- measuring
 
-def read_series(run_dir: Path) -> dict[str, np.ndarray]:
-    """The columns of a run's ``timeseries.csv`` (text for ``regime``, floats otherwise, NaN for empty)."""
-    with open(Path(run_dir) / "timeseries.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    if not rows:
-        raise SceneError(f"{run_dir}/timeseries.csv has no rows.")
-    out = {}
-    for key in rows[0]:
-        if key == "regime":
-            out[key] = np.array([r[key] for r in rows])
-        else:
-            out[key] = np.array([float(r[key]) if r[key] not in ("", "nan") else np.nan for r in rows])
-    return out
-
-
 def label_history(ts: dict, scene: dict) -> tuple[list[str], np.ndarray]:
     """Regime labels and stop-up speeds of a run's samples, from its time series."""
     dx = scene["lattice"]["dx_cm"]
@@ -162,7 +146,7 @@ def measure_run(run_dir: Path) -> dict:
     """One run's row: r1, r2, r3, regime shares, stop-up fronts and the last snapshot's topography."""
     run_dir = Path(run_dir)
     scene, _ = load_scene(str(run_dir / "scene.toml"))
-    ts = read_series(run_dir)
+    ts = read_timeseries(run_dir)
     labels, speeds = label_history(ts, scene)
     t, r = ts["time_s"], ts["radius_cm"]
     radii = regimes.transition_radii(t, r, labels, window_s=scene["observe"]["river_window_s"] / 2)
