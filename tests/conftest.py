@@ -31,6 +31,25 @@ def steps_for(engine, seconds):
     return int(round(seconds / engine.p.dt_s))
 
 
+def wait_for_checkpoint_step(out, at_least, proc, timeout=120):
+    """Wait until the run ``proc`` writing into ``out`` has checkpointed step ``at_least``; return that step."""
+    import time
+
+    from ca_river.io import read_npz
+
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        try:
+            step = int(read_npz(out / "checkpoint.npz")["step"])
+            if step >= at_least:
+                return step
+        except (OSError, KeyError, ValueError):
+            pass
+        assert proc.poll() is None, "the run ended before the kill point"
+        time.sleep(0.01)
+    raise AssertionError("no checkpoint appeared")
+
+
 def run_cli(*args, cwd=None, timeout=300):
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
     return subprocess.run([sys.executable, "-m", "ca_river.cli", *args], capture_output=True, text=True,

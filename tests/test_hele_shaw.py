@@ -11,7 +11,7 @@ from ca_river import hele_shaw
 from ca_river.hele_shaw_experiment import COLUMNS, run_hele_shaw
 from ca_river.runner import run_scene
 from ca_river.scene import load_scene
-from conftest import run_cli
+from conftest import run_cli, wait_for_checkpoint_step
 
 
 def _ladder(t, x_ci, t_ci, step_cm, period_s):
@@ -131,9 +131,6 @@ def test_a_killed_hele_shaw_run_resumes_bit_identical(tmp_path):
     import os
     import subprocess
     import sys
-    import time
-
-    from ca_river.io import read_npz
 
     sets = ["--set", "run.duration_s=6", "--set", "lattice.size_cm=5", "--set", "run.checkpoint_every_s=1", "--quiet"]
     whole, killed = tmp_path / "whole", tmp_path / "killed"
@@ -141,15 +138,7 @@ def test_a_killed_hele_shaw_run_resumes_bit_identical(tmp_path):
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
     proc = subprocess.Popen([sys.executable, "-m", "ca_river.cli", "run", "hele_shaw", "--out", str(killed), *sets],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    t0 = time.time()
-    while time.time() - t0 < 120:
-        try:
-            if int(read_npz(killed / "checkpoint.npz")["step"]) >= 900:
-                break
-        except (OSError, KeyError, ValueError):
-            pass
-        assert proc.poll() is None, "the run ended before the kill point"
-        time.sleep(0.01)
+    wait_for_checkpoint_step(killed, 900, proc)
     proc.kill()
     proc.wait()
     res = run_cli("run", "--resume", str(killed), "--quiet")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ca_river.io import read_npz
-from conftest import run_cli
+from conftest import run_cli, wait_for_checkpoint_step
 
 SETS = ["--set", "run.duration_s=8", "--set", "lattice.size_cm=3", "--set", "run.checkpoint_every_s=1",
         "--set", "run.snapshot_every_s=2", "--set", "source.flux_cm3_s=0.8", "--quiet"]
@@ -22,20 +22,6 @@ def _start(out, threads):
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
     return subprocess.Popen([sys.executable, "-m", "ca_river.cli", "run", "--out", str(out), "--threads", str(threads), *SETS],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
-
-
-def _wait_for_checkpoint_step(out, at_least, proc, timeout=120):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        try:
-            step = int(read_npz(out / "checkpoint.npz")["step"])
-            if step >= at_least:
-                return step
-        except (OSError, KeyError, ValueError):
-            pass
-        assert proc.poll() is None, "the run ended before the kill point"
-        time.sleep(0.01)
-    raise AssertionError("no checkpoint appeared")
 
 
 def _outputs(out):
@@ -73,7 +59,7 @@ def reference(tmp_path_factory):
 def test_sigkill_then_resume_is_bit_identical(tmp_path, reference, threads, kill_after_step):
     out = tmp_path / "killed"
     proc = _start(out, threads)
-    _wait_for_checkpoint_step(out, kill_after_step, proc)
+    wait_for_checkpoint_step(out, kill_after_step, proc)
     proc.kill()
     proc.wait()
     assert not (out / "summary.json").exists(), "a killed run has no summary to be mistaken for a finished one"
@@ -87,7 +73,7 @@ def test_sigkill_then_resume_is_bit_identical(tmp_path, reference, threads, kill
 def test_signals_stop_at_a_step_boundary_with_a_checkpoint(tmp_path, reference, sig, status):
     out = tmp_path / "stopped"
     proc = _start(out, 2)
-    _wait_for_checkpoint_step(out, 1, proc)
+    wait_for_checkpoint_step(out, 1, proc)
     time.sleep(0.3)
     proc.send_signal(sig)
     assert proc.wait(timeout=60) == status
