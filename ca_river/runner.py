@@ -340,7 +340,7 @@ class _Run:
         reach = hele_shaw.flow_reach_cm(mobile, dx)
         foot = hele_shaw.foot_position_cm(front, dx, line)
         before = self.rows[-2]["flow_reach_cm"] if len(self.rows) > 1 else 0.0
-        toe = hele_shaw.heap_length_cm(static_cm, dx)
+        toe = self.rows[-1]["radius_cm"]   # a Hele-Shaw row's radius is the heap's length on the base
         return {"foot_x_cm": foot, "flow_reach_cm": reach,
                 "stopup_front": float(hele_shaw.stopup_front(before, reach, toe, mobile, dx))}
 

@@ -272,11 +272,10 @@ def _check_consistency(scene: dict) -> None:
         raise SceneError(
             f"material.stop_angle_deg = {mat['stop_angle_deg']:g} is above material.rest_angle_deg = "
             f"{mat['rest_angle_deg']:g}: the stop angle Phi1 must not exceed the rest angle Phi0.")
-    cells_side = round(lat["size_cm"] / lat["dx_cm"])
+    cells_side, across = lattice_shape(scene)
     if cells_side < 8:
         raise SceneError(f"lattice.size_cm / lattice.dx_cm gives {cells_side} cells a side; at least 8 are needed.")
     hele_shaw = bnd["kind"] == "hele_shaw"
-    across = lattice_shape(scene)[1]
     if hele_shaw and across < 1:
         raise SceneError(f"boundary.gap_cm = {bnd['gap_cm']:g} is narrower than one cell (lattice.dx_cm = {lat['dx_cm']:g}); "
                          "use a finer cell or a wider gap.")
