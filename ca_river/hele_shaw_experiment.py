@@ -55,8 +55,6 @@ def run_hele_shaw(out: Path, *, fluxes=(0.125, 0.25, 0.5), gaps=(0.4, 0.8, 1.2),
     sweep = Sweep(scene="hele_shaw", fixed={"run.duration_s": float(duration_s), "lattice.size_cm": float(size_cm)},
                   values={"boundary.gap_cm": [float(g) for g in gaps], "source.flux_cm3_s": [float(f) for f in fluxes],
                           "run.seed": [int(s) for s in seeds]})
-    for point in sweep.points:      # every point is checked before anything runs
-        sweep.scene_for(point)
     sweep_rows = run_sweep(sweep, out / "sweep", executor=executor, workers=workers, scheduler=scheduler,
                            resume=resume, force=not resume, progress=progress)
     rows = []

@@ -137,12 +137,13 @@ def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", workers: int 
     results = out / "results.csv"
     if results.exists() and not (resume or force):
         raise SceneError(f"--out {out} already holds a sweep; pass --resume to continue it or --force to start over.")
+    points = sweep.points
+    scenes = [sweep.scene_for(point) for point in points]   # a bad point is refused before anything is written
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
         (out / "runs").mkdir(exist_ok=True)
     except OSError as exc:
         raise SceneError(f"--out {out} cannot be written: {exc.strerror or exc}.") from None
-    points = sweep.points
     todo = []
     rows: dict[int, dict] = {}
     for index, point in enumerate(points):
@@ -152,7 +153,7 @@ def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", workers: int 
         if resume and status == "complete":
             rows[index] = _row(sweep, point, run_dir)
             continue
-        atomic_write_text(scene_file, dumps_scene(sweep.scene_for(point)))
+        atomic_write_text(scene_file, dumps_scene(scenes[index]))
         unfinished = resume and (run_dir / "checkpoint.npz").is_file()
         todo.append((index, point, str(scene_file), str(run_dir), unfinished))
     write_json(out / "sweep.json", {"scene": sweep.scene, "set": sweep.fixed, "values": sweep.values,
