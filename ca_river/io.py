@@ -62,6 +62,13 @@ def write_csv(path: Path, columns: list[str], rows: list[dict]) -> None:
 
 
 def _fmt(value):
+    """A cell of a CSV row: floats at full precision, numpy scalars as plain numbers.
+
+    >>> _fmt(np.float64(0.1)), _fmt(np.int64(3)), _fmt("bcii")
+    ('0.1', 3, 'bcii')
+    """
+    if isinstance(value, np.generic):   # a numpy scalar's repr is "np.float64(...)", not a number
+        value = value.item()
     if isinstance(value, float):
         return repr(value)
     return value

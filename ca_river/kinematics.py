@@ -80,7 +80,7 @@ def measure_run(run_dir: Path) -> dict:
     crest = river.crater_crest(static, dx, centre)
     crest_frame = river.river_frame(crest, float(az[np.isfinite(az)][-1]) % 360.0, direction or 1)
     theta_c = river.theta_c_deg(crest_frame, threshold_cm=0.5 * float(np.nanmax(crest_frame)))
-    row.update(direction=direction, revolutions=abs(turned), omega_r_exponent=float(r_exp),
+    row.update(direction=direction, revolutions=abs(float(turned)), omega_r_exponent=float(r_exp),
                omega_t_exponent=float(t_exp), omega_law_ratio=ratio, omega_law_ratio_runout=ratio_runout,
                delta_r_cm=delta_r,
                river_slope_deg=river_slope, far_slope_deg=far_slope, theta_c_deg=float(theta_c),
