@@ -49,13 +49,13 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME)")
     exp.add_argument("--fast", action="store_true", help="leave out the slowest cases (phase-diagram, hele-shaw: tiny scenes)")
     exp.add_argument("--executor", choices=("local", "dask"), default="local", help="phase-diagram, hele-shaw: the sweep's executor")
-    exp.add_argument("--workers", type=int, default=None, help="phase-diagram, hele-shaw: runs at once (default: one per core)")
+    exp.add_argument("--workers", type=int, default=None, help="phase-diagram, hele-shaw, kinematics: runs at once (default: one per core)")
     exp.add_argument("--scheduler", default=None, metavar="ADDRESS", help="hele-shaw: an existing dask scheduler")
     exp.add_argument("--resume", action="store_true", help="hele-shaw: continue an interrupted sweep")
-    exp.add_argument("--fluxes", default=None, help="hele-shaw: fluxes F in cm^3/s, comma-separated (default 0.125,0.25,0.5)")
+    exp.add_argument("--fluxes", default=None, help="hele-shaw: fluxes F in cm^3/s, comma-separated (default 0.125,0.25,0.5); kinematics: (default 0.25,0.5,1)")
     exp.add_argument("--gaps", default=None, help="hele-shaw: plate gaps w in cm, comma-separated (default 0.4,0.8,1.2)")
-    exp.add_argument("--seeds", default=None, help="hele-shaw: seeds, comma-separated (default 1,2)")
-    exp.add_argument("--duration", type=float, default=None, help="hele-shaw: simulated seconds per heap (default 300)")
+    exp.add_argument("--seeds", default=None, help="hele-shaw, kinematics: seeds, comma-separated (default 1,2)")
+    exp.add_argument("--duration", type=float, default=None, help="hele-shaw: simulated seconds per heap (default 300); kinematics: per pile (default 200)")
     exp.add_argument("--phase-diagram", type=Path, default=None, metavar="CSV",
                      help="hele-shaw: a phase_diagram.csv whose r2 and r3 lines are overlaid")
     exp.add_argument("--threads", type=int, default=None,
@@ -124,11 +124,17 @@ def _dispatch(args) -> int:
         print(f"{out / 'phase_diagram.csv'}, {out / 'phase_diagram.png'}")
         return 0
     if args.command == "experiment" and args.name == "kinematics":
+        from .hele_shaw_experiment import parse_list
         from .kinematics import run_kinematics
 
         out = args.out or Path("runs") / args.name
-        rows = run_kinematics(out, fluxes=(0.25, 0.5) if args.fast else (0.25, 0.5, 1.0),
-                              seeds=(1,) if args.fast else (1, 2), duration_s=120.0 if args.fast else 200.0)
+        fluxes = parse_list(args.fluxes, "--fluxes", float) if args.fluxes else \
+            ((0.25, 0.5) if args.fast else (0.25, 0.5, 1.0))
+        seeds = parse_list(args.seeds, "--seeds", int) if args.seeds else ((1,) if args.fast else (1, 2))
+        duration = args.duration if args.duration is not None else (120.0 if args.fast else 200.0)
+        if duration <= 0 or min(fluxes) <= 0:
+            raise SceneError("--duration and every flux of --fluxes must be positive.")
+        rows = run_kinematics(out, fluxes=fluxes, seeds=seeds, duration_s=duration, workers=args.workers)
         for r in rows:
             print(f"F={r['flux_cm3_s']:g} seed {r['seed']} {r['boundary']}: direction {r['direction']:+d}, "
                   f"{r['revolutions']:.1f} turns after the river settled at r = {r['onset_radius_cm']:.2f} cm, "

@@ -24,7 +24,8 @@ state (integer atomics only count the outflow and the injected mass):
    tan(Phi1), or with rules.thin_friction Pouliquen's mu(m) = tan Phi1 + (tan Phi0 -
    tan Phi1) c / (m + c), the inverse of h_stop; the moved fraction speed/VEL_ONE of
    each cell's rolling mass is split over its 8 neighbours by weights max(0, slope_k +
-   inertia term), with stochastic rounding of the integer shares from a counter hash;
+   inertia term), with stochastic rounding of the integer shares from a counter hash (in compass
+   order from a drawn start and sense, so no fixed order gives the lattice a handedness);
 3. gather: each cell sums what its neighbours sent it, each share carrying its
    sender's velocity vector (momentum is advected, not re-aimed along the lattice
    direction, which would cancel the sideways parts and brake every spreading flow);
@@ -44,7 +45,7 @@ block masks only with skipping.
 import numpy as np
 import taichi as ti
 
-from .params import AWAKE_HALO, BLOCK, INV_DIST, NEIGH8, STENCIL, UNIT8, Params, VEL_ONE, seed_key
+from .params import AWAKE_HALO, BLOCK, COMPASS8, INV_DIST, NEIGH8, STENCIL, UNIT8, Params, VEL_ONE, seed_key
 
 _INITIALISED: dict = {}
 #: Steps per launch of the serial kernel (small lattices on the CPU).
@@ -94,10 +95,9 @@ def _mix32(x):
 
 
 @ti.func
-def _rand24(seed_key, step, cell):
-    """A uniform integer in [0, 2^24) from (seed, step, cell): the same on every backend."""
-    x = _mix32(ti.cast(cell, ti.u32) ^ _mix32(ti.cast(step, ti.u32) ^ seed_key))
-    return ti.cast(x >> ti.u32(8), ti.i64)
+def _hash32(seed_key, step, cell):
+    """A uniform 32-bit integer from (seed, step, cell): the same on every backend."""
+    return _mix32(ti.cast(cell, ti.u32) ^ _mix32(ti.cast(step, ti.u32) ^ seed_key))
 
 
 @ti.func
@@ -452,25 +452,44 @@ class Engine:
                         # to roll (gravity's excess there can be below one velocity unit per step)
                         speed = ti.i64(self.p.stop_speed)
                     u = ti.i64(0)
+                    rank = ti.Vector([0] * 8)
                     if ti.static(self.p.random):
-                        u = _rand24(ti.u32(self.seed_key), step, i * self.p.ny + j) << 4
+                        # one draw per cell and step, keyed by the cell's place in the (possibly
+                        # reflected) random field: 24 bits of offset, 3 of start, 1 of sense
+                        cell_i = i
+                        if ti.static(self.p.mirror):
+                            cell_i = self.p.nx - 1 - i
+                        x = _hash32(ti.u32(self.seed_key), step, cell_i * self.p.ny + j)
+                        u = ti.cast(x >> ti.u32(8), ti.i64) << 4
+                        start = ti.cast(x & ti.u32(7), ti.i32)
+                        sense = 1 - 2 * ti.cast((x >> ti.u32(3)) & ti.u32(1), ti.i32)
+                        if ti.static(self.p.mirror):
+                            # x -> -x takes compass place a to 4 - a and reverses the sense
+                            start = (4 - start) & 7
+                            sense = -sense
+                        for k in ti.static(range(8)):
+                            rank[k] = (sense * (ti.static(COMPASS8[k]) - start)) & 7
                     mm = ti.i64(m) * speed
                     # one division for all shares: weight * recip <= 2^48 since weight <= total
                     recip = (ti.i64(1) << 48) // total
-                    cum = ti.i64(0)
-                    sent_before = ti.i64(0)
+                    frac = ti.Vector([ti.i64(0)] * 8)
+                    for k in ti.static(range(8)):
+                        frac[k] = (weight[k] * recip) >> 32
                     lost = 0
                     for k in ti.static(range(8)):
                         share = 0
                         if ti.static(self.p.random):
-                            # cumulative stochastic rounding: unbiased, and never more than m in all
-                            cum += (weight[k] * recip) >> 32
-                            sent = (mm * cum + u) // (ti.i64(VEL_ONE) << 16)
-                            share = ti.cast(sent - sent_before, ti.i32)
-                            sent_before = sent
+                            # cumulative stochastic rounding in compass order from a random start and
+                            # sense: unbiased, never more than m in all, and no fixed order (handedness)
+                            before = ti.i64(0)
+                            for k2 in ti.static(range(8)):
+                                if rank[k2] < rank[k]:
+                                    before += frac[k2]
+                            share = ti.cast((mm * (before + frac[k]) + u) // (ti.i64(VEL_ONE) << 16)
+                                            - (mm * before + u) // (ti.i64(VEL_ONE) << 16), ti.i32)
                         else:
                             # each share floored on its own: mirror-symmetric, for the symmetry tests
-                            share = ti.cast(mm * ((weight[k] * recip) >> 32) // (ti.i64(VEL_ONE) << 16), ti.i32)
+                            share = ti.cast(mm * frac[k] // (ti.i64(VEL_ONE) << 16), ti.i32)
                         self.send[i, j, k] = share
                         if ti.static(self.counts_outflow):
                             # walls get no share, so what leaves the lattice leaves by an open edge
@@ -512,9 +531,9 @@ class Engine:
                     dir_x = ti.i64(0)
                     dir_y = ti.i64(0)
                     for k in ti.static(range(8)):
-                        frac = (weight[k] * recip) >> 36   # at most VEL_ONE, so the square below fits in i64
-                        dir_x += frac * ti.static(UNIT8[k][0])
-                        dir_y += frac * ti.static(UNIT8[k][1])
+                        part = frac[k] >> 4   # at most VEL_ONE, so the square below fits in i64
+                        dir_x += part * ti.static(UNIT8[k][0])
+                        dir_y += part * ti.static(UNIT8[k][1])
                     norm = _isqrt(dir_x * dir_x + dir_y * dir_y)
                     if norm > 0:
                         vx_out = ti.cast(_sdiv(dir_x * speed, norm), ti.i32)

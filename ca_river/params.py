@@ -38,6 +38,10 @@ UNIT8 = [(round(VEL_ONE * di / math.hypot(di, dj)), round(VEL_ONE * dj / math.hy
 BLOCK = 16
 AWAKE_HALO = 3
 INV_DIST = [round(SLOPE_ONE / math.hypot(di, dj)) for di, dj in STENCIL]
+#: Each of the 8 neighbours' place on the compass (0 = +x, counting 45 degrees counter-clockwise):
+#: the stochastic rounding visits them in compass order from a random start, in a random sense,
+#: so no fixed order gives the lattice a handedness (and a reflected run rounds as a mirror).
+COMPASS8 = [round(math.degrees(math.atan2(dj, di)) / 45.0) % 8 for di, dj in NEIGH8]
 
 
 def seed_key(seed: int) -> int:
@@ -88,6 +92,7 @@ class Params:
     saltation: bool
     quenched_noise: bool
     skip_frozen: bool
+    mirror: bool = False              # the random fields reflected about the midline x = 0 (i -> nx - 1 - i)
     flow_exponent: int = 1
     erosion_q16: int = 0              # erosion rate per step, fixed point / 65536
     pond_r2x4: int = 0                # 4 * (pond radius in cells)^2; 0: no pond rule
@@ -171,13 +176,15 @@ def make_params(scene: dict) -> Params:
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=round(rules["erosion"] * 65536),
         thick_quanta=round(rules["thick_cm"] / q_cm), spill_q16=round(rules["spill"] * 65536),
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
-        skip_frozen=num["skip_frozen"], serial_max_cells=num["serial_max_cells"],
+        skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
     if p.quenched_noise:
         rng = np.random.default_rng([p.seed, 0x5EED])
         phi = phi0 + rng.uniform(-1.0, 1.0, size=(nx, ny)) * rules["quenched_noise_deg"]
         phi = np.clip(phi, phi1, 89.0)
+        if p.mirror:
+            phi = phi[::-1, :]
         p.rest_slope_field = np.rint(np.tan(np.radians(phi)) * qpc * SLOPE_ONE).astype(np.int64)
     ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
     if p.boundary == "hele_shaw":

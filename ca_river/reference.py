@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import INV_DIST, NEIGH8, STENCIL, UNIT8, VEL_ONE, Params, seed_key
+from .params import COMPASS8, INV_DIST, NEIGH8, STENCIL, UNIT8, VEL_ONE, Params, seed_key
 
 #: Padding of the lattice copies: the 16-neighbour stencil reaches two cells.
 _PAD = 2
@@ -48,8 +48,8 @@ def _mix32(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def rand24(key: int, step: int, cells: np.ndarray) -> np.ndarray:
-    """The kernel's ``_rand24``: a uniform integer in [0, 2**24) per cell.
+def hash32(key: int, step: int, cells: np.ndarray) -> np.ndarray:
+    """The kernel's ``_hash32``: a uniform 32-bit integer per cell.
 
     Parameters
     ----------
@@ -58,15 +58,20 @@ def rand24(key: int, step: int, cells: np.ndarray) -> np.ndarray:
     step : int
         The step index (cast to u32 as the kernel does).
     cells : numpy.ndarray of np.uint32
-        The cells' linear indices ``i * ny + j``.
+        The cells' linear indices ``i * ny + j`` (of the reflected field when the run is mirrored).
 
     Returns
     -------
-    numpy.ndarray of np.int64
+    numpy.ndarray of np.uint32
+
+    Examples
+    --------
+    >>> x = hash32(seed_key(1), 0, np.arange(4, dtype=np.uint32))
+    >>> x.dtype, len(set(x.tolist()))
+    (dtype('uint32'), 4)
     """
     s = _mix32(np.array([int(step) & 0xFFFFFFFF], dtype=np.uint32) ^ np.uint32(key))
-    x = _mix32(cells ^ s)
-    return (x >> np.uint32(8)).astype(np.int64)
+    return _mix32(cells ^ s)
 
 
 def isqrt(x: np.ndarray) -> np.ndarray:
@@ -148,6 +153,8 @@ class ReferenceStepper:
         else:
             self.rest = np.full(shape, int(p.rest_slope), dtype=np.int64)
         self.cells = np.arange(p.nx * p.ny, dtype=np.int64).reshape(shape).astype(np.uint32)
+        if p.mirror:   # each cell draws what its mirror image draws in the unreflected run
+            self.cells = self.cells[::-1, :].copy()
         self.jet_cells = np.asarray(p.jet_cells, dtype=np.int64)
         self.jet_weights = np.asarray(p.jet_weights, dtype=np.int64)
         self.jet_vel = np.asarray(p.jet_vel, dtype=np.int64)
@@ -331,19 +338,24 @@ class ReferenceStepper:
         speed = np.where((surface > rest) & (speed < p.stop_speed), p.stop_speed, speed)
         mm = m2 * speed
         recip = (1 << 48) // total_safe       # the kernel's single division for all shares
+        fracs = [(w * recip) >> 32 for w in weights]
         shares = []
         if p.random:
-            u = rand24(self.key, step_index, self.cells) << 4
-            cum = np.zeros(self.shape, dtype=np.int64)
-            sent_before = np.zeros(self.shape, dtype=np.int64)
-            for w in weights:
-                cum = cum + ((w * recip) >> 32)
-                sent = (mm * cum + u) // (VEL_ONE << 16)
-                shares.append(np.where(go, sent - sent_before, 0))
-                sent_before = sent
+            x = hash32(self.key, step_index, self.cells)
+            u = (x >> np.uint32(8)).astype(np.int64) << 4
+            start = (x & np.uint32(7)).astype(np.int64)
+            sense = 1 - 2 * ((x >> np.uint32(3)) & np.uint32(1)).astype(np.int64)
+            if p.mirror:   # x -> -x takes compass place a to 4 - a and reverses the sense
+                start, sense = (4 - start) & 7, -sense
+            # cumulative rounding in compass order from a random start and sense
+            ranks = [(sense * (COMPASS8[k] - start)) & 7 for k in range(8)]
+            for k in range(8):
+                before = sum(np.where(ranks[k2] < ranks[k], fracs[k2], 0) for k2 in range(8))
+                shares.append(np.where(go, (mm * (before + fracs[k]) + u) // (VEL_ONE << 16)
+                                       - (mm * before + u) // (VEL_ONE << 16), 0))
         else:
-            for w in weights:
-                shares.append(np.where(go, mm * ((w * recip) >> 32) // (VEL_ONE << 16), 0))
+            for f in fracs:
+                shares.append(np.where(go, mm * f // (VEL_ONE << 16), 0))
         step_out = 0
         if self.counts_outflow:
             lost = np.zeros(self.shape, dtype=np.int64)
@@ -352,10 +364,9 @@ class ReferenceStepper:
             step_out = int(lost[lost > 0].sum())
         dir_x = np.zeros(self.shape, dtype=np.int64)
         dir_y = np.zeros(self.shape, dtype=np.int64)
-        for w, (ux, uy) in zip(weights, UNIT8):
-            frac = (w * recip) >> 36
-            dir_x += frac * ux
-            dir_y += frac * uy
+        for f, (ux, uy) in zip(fracs, UNIT8):
+            dir_x += (f >> 4) * ux
+            dir_y += (f >> 4) * uy
         norm = isqrt(dir_x * dir_x + dir_y * dir_y)
         turn = go & (norm > 0)
         norm_safe = np.where(turn, norm, 1)

@@ -49,6 +49,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "run": {
         "duration_s": Key(60.0, float, "s", "simulated time to run", 0.0, 1e7, lo_open=True),
         "seed": Key(1, int, "-", "seed of every random number of the run", 0, 2**31 - 1),
+        "mirror": Key(False, bool, "-", "reflect the run's random fields (the scatter of Phi0 and every step's rounding draws) about the midline x = 0: a scene symmetric about that line then runs as the exact mirror image (x -> -x) of the unreflected run, its river turning the other way"),
         "sample_every_s": Key(0.5, float, "s", "interval between rows of timeseries.csv", 0.0, 1e6, lo_open=True),
         "snapshot_every_s": Key(5.0, float, "s", "interval between snapshots (and GIF frames)", 0.0, 1e7, lo_open=True),
         "checkpoint_every_s": Key(30.0, float, "s", "simulated time between checkpoints (the state to resume from)", 0.0, 1e7, lo_open=True),

@@ -17,6 +17,7 @@ HELE_SHAW = ["boundary.kind=hele_shaw", "lattice.size_cm=3", "boundary.gap_cm=0.
 
 SCENES = {
     "bcii_default": ["lattice.size_cm=3", "source.flux_cm3_s=1.0"],
+    "bcii_mirrored": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "run.mirror=true"],
     "bcii_floor_rounding": BASE + ["rules.random=false"],
     "box": BASE + ["boundary.kind=box"],
     "bci": BASE + ["boundary.kind=bci", "boundary.radius_cm=1"],

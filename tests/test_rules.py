@@ -61,6 +61,24 @@ def test_symmetric_scene_stays_symmetric_under_the_lattice_group():
         assert np.array_equal(op(m), m)
 
 
+@pytest.mark.parametrize("sets", [["rules.preset=default"], ["rules.preset=river"],
+                                  ["boundary.kind=bci", "boundary.radius_cm=1.2"]])
+def test_reflected_random_field_gives_the_mirror_image_bit_for_bit(sets):
+    # randomness on (rounding draws, rounding order, scatter of Phi0, saltation): reflecting the
+    # random fields about x = 0 must give the mirrored run exactly, so no rule has a handedness
+    runs = []
+    for mirror in ("false", "true"):
+        eng = build(["lattice.size_cm=3", "source.flux_cm3_s=1.0", "run.seed=5", f"run.mirror={mirror}"] + sets)
+        eng.advance(steps_for(eng, 3.0))
+        runs.append((eng.state(), eng.counters()))
+    (a, ca), (b, cb) = runs
+    assert ca == cb
+    assert a["mobile"].sum() > 0 and not np.array_equal(a["static"], a["static"][::-1, :])
+    for key in a:
+        expected = -a[key][::-1, :] if key == "vel_x" else a[key][::-1, :]
+        assert np.array_equal(b[key], expected), key
+
+
 def test_seeded_runs_repeat_bit_for_bit_and_seeds_differ():
     def final(seed):
         eng = build(SMALL + [f"run.seed={seed}"])
