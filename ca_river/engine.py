@@ -348,6 +348,14 @@ class Engine:
                             dep = ti.min(ti.i64(mc), ti.max(capacity, ti.i64(0)))
                             h_new = hc + ti.cast(dep, ti.i32)
                             m_new = mc - ti.cast(dep, ti.i32)
+                    if ti.static(self.p.film_quanta > 0):
+                        # film trapping: a layer this thin is single grains, and a grain rolling on
+                        # a bed not steeper than its Phi0 is caught by the first hole, however fast
+                        if not flying and m_new == mc and mc <= ti.static(self.p.film_quanta) \
+                                and ti.max(surface, steepest) <= rest:
+                            dep = ti.min(ti.i64(mc), ti.max(capacity, ti.i64(0)))
+                            h_new = hc + ti.cast(dep, ti.i32)
+                            m_new = mc - ti.cast(dep, ti.i32)
                     if ti.static(self.p.erosion_q16 > 0):
                         # BCRE: a moving layer on a bed steeper than Phi1 lifts part of its bed
                         erodes = (not slow) and steepest > ti.i64(self.p.stop_slope)

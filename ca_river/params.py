@@ -98,6 +98,7 @@ class Params:
     pond_r2x4: int = 0                # 4 * (pond radius in cells)^2; 0: no pond rule
     pond_ci2: int = 0                 # twice the impact point's cell coordinates
     pond_cj2: int = 0
+    film_quanta: int = 0              # rolling layers at most this thin settle at any speed below Phi0; 0: off
     thick_quanta: int = 0             # layers thicker than this settle only below Phi1 (and alone erode); 0: off
     spill_q16: int = 0                # share of a fast layer's mass spilled sideways per step, / 65536
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
@@ -174,7 +175,7 @@ def make_params(scene: dict) -> Params:
         salt_speed=round(salt_cm_s * vel_per_cm_s), flight_steps=flight,
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=round(rules["erosion"] * 65536),
-        thick_quanta=round(rules["thick_cm"] / q_cm), spill_q16=round(rules["spill"] * 65536),
+        thick_quanta=round(rules["thick_cm"] / q_cm), film_quanta=round(rules["film_cm"] / q_cm), spill_q16=round(rules["spill"] * 65536),
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,

@@ -252,9 +252,9 @@ class ReferenceStepper:
             engine keeps it in (the engine would wrap it); the state is then left as it was.
         """
         p = self.p
-        if p.vector_gravity or p.flow_exponent != 1 or p.erosion_q16 > 0 or p.pond_r2x4 or p.thick_quanta or p.spill_q16:
+        if p.vector_gravity or p.flow_exponent != 1 or p.erosion_q16 > 0 or p.pond_r2x4 or p.thick_quanta or p.spill_q16 or p.film_quanta:
             raise NotImplementedError("the numpy reference does not implement rules.vector_gravity, "
-                                      "rules.flow_exponent = 2, rules.erosion, pond_cm, thick_cm or spill (research flags, issue 3)")
+                                      "rules.flow_exponent = 2, rules.erosion, pond_cm, thick_cm, spill or film_cm (research flags, issue 3)")
         p = self.p
         own_wall = self.own_wall
         active = ~own_wall
