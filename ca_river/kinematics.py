@@ -6,6 +6,8 @@ number of revolutions after the river settles (the first ``continuous`` stretch)
 exponents of omega against r and t, the ratio of omega to the mass balance
 2F / (r^2 delta_r tan Phi0) (with the measured delta_r and Phi0), the slope inside the
 river and far from it, and theta_c where the crater's crest begins behind the river.
+Writes ``kinematics.csv``, ``omega_vs_radius.png``, ``omega_vs_time.png``,
+``slope_vs_azimuth.png``, ``crater.png`` and ``river.gif`` (the run that turned most).
 """
 
 from __future__ import annotations
@@ -86,6 +88,9 @@ def measure_run(run_dir: Path) -> dict:
                river_slope_deg=river_slope, far_slope_deg=far_slope, theta_c_deg=float(theta_c),
                onset_radius_cm=float(r[onset]))
     row["_windows"] = {"t": w_t.tolist(), "r": w_r.tolist(), "omega": w_om.tolist(), "law": law.tolist()}
+    row["_profiles"] = {"angle_deg": river.frame_angles_deg(bins).tolist(), "slope_deg": frame.tolist(),
+                        "crest_angle_deg": river.frame_angles_deg(len(crest_frame)).tolist(),
+                        "crest_cm": crest_frame.tolist()}
     return row
 
 
@@ -129,6 +134,38 @@ def table_size_cm(flux_cm3_s: float, duration_s: float) -> float:
     return max(14.0, round(2.0 * (1.1 * radius + 1.0), 1))
 
 
+def plot_profiles(rows: list[dict], out: Path, rest_deg: float, stop_deg: float) -> None:
+    """``slope_vs_azimuth.png`` (the paper's Fig. 3) and ``crater.png``, in each river's frame.
+
+    The flank slope (0.3 R to 0.8 R) and the crater's crest height above the centre against
+    the angle behind the river at the end of each run with a river; Phi0 and Phi1 dashed.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for key, angle_key, ylabel, name in (("slope_deg", "angle_deg", "flank slope (deg)", "slope_vs_azimuth.png"),
+                                         ("crest_cm", "crest_angle_deg", "crest above the centre (cm)", "crater.png")):
+        fig, ax = plt.subplots(figsize=(5.5, 3.6))
+        for row in rows:
+            prof = row.get("_profiles")
+            if prof:
+                ax.plot(prof[angle_key], prof[key], lw=1,
+                        label=f"F={row['flux_cm3_s']:g}, seed {row['seed']}, {row['boundary']}")
+        if key == "slope_deg":
+            for value, text in ((rest_deg, "Phi0"), (stop_deg, "Phi1")):
+                ax.axhline(value, color="k", ls="--", lw=0.8)
+                ax.text(362, value, text, fontsize=7, va="center")
+        ax.set_xlim(0, 360)
+        ax.set_xlabel("angle behind the river (deg)")
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        fig.savefig(Path(out) / name, dpi=100)
+        plt.close(fig)
+
+
 def run_kinematics(out: Path, fluxes=(0.25, 0.5, 1.0), seeds=(1, 2), duration_s: float = 200.0,
                    workers: int | None = None, progress: bool = True) -> list[dict]:
     """Run the piles through the sweep runner, measure each, write ``kinematics.csv`` and the plots."""
@@ -146,5 +183,15 @@ def run_kinematics(out: Path, fluxes=(0.25, 0.5, 1.0), seeds=(1, 2), duration_s:
     rows = [measure_run(Path(r["run_dir"])) for r in results if r["status"] == "complete"]
     write_csv(out / "kinematics.csv", COLUMNS, rows)
     plot(rows, out)
+    material = load_scene("bcii")[0]["material"]
+    plot_profiles(rows, out, material["rest_angle_deg"], material["stop_angle_deg"])
+    turning = [r for r in rows if r["direction"] != 0]
+    if turning:   # the GIF of the run that turned most after its river settled
+        from .render import render_run
+
+        best = max(turning, key=lambda r: r["revolutions"])
+        gif = render_run(Path(best["run_dir"]))
+        (out / "river.gif").write_bytes(gif.read_bytes())
     (out / "windows.json").write_text(json.dumps([r.get("_windows") for r in rows]))
+    (out / "profiles.json").write_text(json.dumps([r.get("_profiles") for r in rows]))
     return rows

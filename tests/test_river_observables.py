@@ -243,3 +243,17 @@ def test_theta_c_edge_cases():
     v[:2] = 1.0
     v[8:10] = 1.0
     assert theta_c_deg(v, 0.5) == pytest.approx(195.0)
+
+
+def test_kinematics_profile_plots_are_written(tmp_path):
+    from ca_river import river
+    from ca_river.kinematics import plot_profiles
+
+    angles = river.frame_angles_deg(72)
+    rows = [{"flux_cm3_s": 0.5, "seed": 1, "boundary": "bcii",
+             "_profiles": {"angle_deg": angles.tolist(), "slope_deg": (33 + 3.5 * (angles > 150)).tolist(),
+                           "crest_angle_deg": angles.tolist(), "crest_cm": (0.2 * (angles > 150)).tolist()}},
+            {"flux_cm3_s": 1.0, "seed": 2, "boundary": "bcii"}]       # a run without a river: no profile
+    plot_profiles(rows, tmp_path, 36.5, 33.0)
+    for name in ("slope_vs_azimuth.png", "crater.png"):
+        assert (tmp_path / name).stat().st_size > 1000
