@@ -347,11 +347,16 @@ class ReferenceStepper:
             sense = 1 - 2 * ((x >> np.uint32(3)) & np.uint32(1)).astype(np.int64)
             if p.mirror:   # x -> -x takes compass place a to 4 - a and reverses the sense
                 start, sense = (4 - start) & 7, -sense
-            # cumulative rounding in compass order from a random start and sense
-            ranks = [(sense * (COMPASS8[k] - start)) & 7 for k in range(8)]
+            # cumulative rounding in compass order from a random start and sense: the share
+            # of rank r is fracs[k] of the neighbour at compass place (start + sense * r) & 7
+            by_compass = np.stack([fracs[COMPASS8.index(a)] for a in range(8)])
+            places = (start[None] + sense[None] * np.arange(8)[:, None, None]) & 7
+            cum = np.cumsum(np.take_along_axis(by_compass, places, axis=0), axis=0)
             for k in range(8):
-                before = sum(np.where(ranks[k2] < ranks[k], fracs[k2], 0) for k2 in range(8))
-                shares.append(np.where(go, (mm * (before + fracs[k]) + u) // (VEL_ONE << 16)
+                rank = ((sense * (COMPASS8[k] - start)) & 7)[None]
+                upto = np.take_along_axis(cum, rank, axis=0)[0]      # fracs of rank <= this one
+                before = upto - fracs[k]
+                shares.append(np.where(go, (mm * upto + u) // (VEL_ONE << 16)
                                        - (mm * before + u) // (VEL_ONE << 16), 0))
         else:
             for f in fracs:
