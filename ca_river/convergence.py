@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from . import river
-from .io import read_npz, write_csv
-from .io import read_timeseries
+from .io import read_npz, read_timeseries, write_csv
+from .observables import impact_centre
 from .kinematics import measure_run
 from .runner import read_status, run_scene
 from .scene import SCHEMA, dumps_scene, load_scene
@@ -128,8 +128,7 @@ def measure_pile(run_dir: Path) -> dict:
     law_r = (3 * flux * t[-1] / (math.pi * math.tan(phi0))) ** (1 / 3)
     last = read_npz(sorted((run_dir / "snapshots").glob("snap_*.npz"))[-1])
     static, dx = last["static_cm"].astype(float), float(last["dx_cm"])
-    n = static.shape[0]
-    centre = ((n - 1) / 2 + scene["source"]["x_cm"] / dx, (n - 1) / 2 + scene["source"]["y_cm"] / dx)
+    centre = impact_centre(scene, static.shape, dx)
     R = float(r[-1])
     flank = float(np.nanmedian(river.slope_by_azimuth(static, dx, centre, 0.3 * R, 0.8 * R))) if R > 0 else math.nan
     summary = json.loads((run_dir / "summary.json").read_text())

@@ -20,6 +20,7 @@ import numpy as np
 
 from . import river
 from .io import read_npz, read_timeseries, write_csv
+from .observables import impact_centre
 from .scene import load_scene
 
 COLUMNS = ["flux_cm3_s", "seed", "boundary", "direction", "revolutions", "omega_r_exponent", "omega_t_exponent",
@@ -65,8 +66,7 @@ def measure_run(run_dir: Path) -> dict:
     delta_r = float(np.nanmedian(ts["helicoid_jump_cm"][after]))
     last = read_npz(sorted((run_dir / "snapshots").glob("snap_*.npz"))[-1])
     static, dx = last["static_cm"].astype(float), float(last["dx_cm"])
-    n = static.shape[0]
-    centre = ((n - 1) / 2 + scene["source"]["x_cm"] / dx, (n - 1) / 2 + scene["source"]["y_cm"] / dx)
+    centre = impact_centre(scene, static.shape, dx)
     R = float(r[-1])
     slopes = river.slope_by_azimuth(static, dx, centre, 0.3 * R, 0.8 * R)
     frame = river.river_frame(slopes, float(az[np.isfinite(az)][-1]) % 360.0, direction or 1)

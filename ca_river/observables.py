@@ -9,6 +9,19 @@ import numpy as np
 FOOT_THRESHOLD_CM = 0.04
 
 
+def impact_centre(scene: dict, shape: tuple[int, int], dx_cm: float) -> tuple[float, float]:
+    """The funnel's impact point in (fractional) cell coordinates: the lattice centre offset by
+    ``source.x_cm`` and ``source.y_cm``; the centre the pile's azimuths are counted about.
+
+    Examples
+    --------
+    >>> impact_centre({"source": {"x_cm": 0.5, "y_cm": 0.0}}, (40, 40), 0.1)
+    (24.5, 19.5)
+    """
+    src = scene["source"]
+    return ((shape[0] - 1) / 2 + src["x_cm"] / dx_cm, (shape[1] - 1) / 2 + src["y_cm"] / dx_cm)
+
+
 def footprint_radius_cm(static_cm: np.ndarray, dx_cm: float, threshold_cm: float = FOOT_THRESHOLD_CM) -> float:
     """Radius of the disc with the footprint's area (cm).
 

@@ -31,6 +31,7 @@ import numpy as np
 from . import regimes, stopup, topography
 from .errors import SceneError
 from .io import read_npz, read_timeseries, write_csv
+from .observables import impact_centre
 from .scene import load_scene
 
 PHASE_COLUMNS = ["flux_cm3_s", "seed", "r1_cm", "r2_cm", "r3_cm"]
@@ -138,10 +139,6 @@ def share_by_radius(radius_cm, labels, edges_cm) -> list[float]:
     return out
 
 
-def _centre(scene: dict, shape, dx: float):
-    return ((shape[0] - 1) / 2 + scene["source"]["x_cm"] / dx, (shape[1] - 1) / 2 + scene["source"]["y_cm"] / dx)
-
-
 def measure_run(run_dir: Path) -> dict:
     """One run's row: r1, r2, r3, regime shares, stop-up fronts and the last snapshot's topography."""
     run_dir = Path(run_dir)
@@ -179,7 +176,7 @@ def measure_run(run_dir: Path) -> dict:
     if snaps:
         last = read_npz(snaps[-1])
         static, dx = last["static_cm"].astype(float), float(last["dx_cm"])
-        topo = topography.measure(static, dx, _centre(scene, static.shape, dx),
+        topo = topography.measure(static, dx, impact_centre(scene, static.shape, dx),
                                   rest_deg=scene["material"]["rest_angle_deg"],
                                   stop_deg=scene["material"]["stop_angle_deg"])
     for key in RUN_COLUMNS[RUN_COLUMNS.index("ring_width_cm"):-1]:

@@ -16,7 +16,7 @@ import numpy as np
 from . import __version__
 from .errors import SceneError
 from .io import atomic_write_text, read_npz, write_csv, write_json, write_npz
-from .observables import apex_height_cm, footprint_radius_cm
+from .observables import apex_height_cm, footprint_radius_cm, impact_centre
 from . import hele_shaw, regimes, river, stopup
 from .params import make_params
 from .river import RiverTracker
@@ -221,8 +221,7 @@ class _Run:
         self.columns = TIMESERIES_COLUMNS + (RIVER_COLUMNS if self.observe_river else []) + \
             (HELE_SHAW_COLUMNS if self.hele_shaw else [])
         self.profiles: list[np.ndarray] = []   # hele_shaw: the surface h + m against the front plate, every sample (cm)
-        self.centre = ((params.nx - 1) / 2 + scene["source"]["x_cm"] / params.dx_cm,
-                       (params.ny - 1) / 2 + scene["source"]["y_cm"] / params.dx_cm)
+        self.centre = impact_centre(scene, (params.nx, params.ny), params.dx_cm)
         self.tracker = RiverTracker(window_s=scene["observe"]["river_window_s"]) if self.observe_river else None
         self.progress = Progress(self.total_steps * dt, enabled=progress)
 
