@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import regimes, stopup, topography
+from . import regimes, topography
 from .errors import SceneError
 from .io import read_npz, read_timeseries, write_csv
 from .observables import impact_centre
@@ -109,19 +109,6 @@ def run_phase_diagram(out: Path, plan: Plan = FULL, *, executor: str = "local", 
 
 # --------------------------------------------------------------------------- measuring
 
-def label_history(ts: dict, scene: dict) -> tuple[list[str], np.ndarray]:
-    """Regime labels and stop-up speeds of a run's samples, from its time series."""
-    dx = scene["lattice"]["dx_cm"]
-    if "front_radius_cm" not in ts:
-        raise SceneError("the run's timeseries.csv has no front_radius_cm column: it was written with "
-                         "observe.river off or by an older version; run it again.")
-    speeds = stopup.front_speed_cm_s(ts["time_s"], ts["front_radius_cm"], ts["front_azimuth_deg"], dx_cm=dx,
-                                     foot_radius=ts["radius_cm"])
-    labels = regimes.classify(ts["time_s"], ts["foot_flux_cm3"], ts["river_azimuth_deg"], ts["river_share"],
-                              stopup_cm_s=speeds, window_s=scene["observe"]["river_window_s"] / 2)
-    return labels, speeds
-
-
 def share_by_radius(radius_cm, labels, edges_cm) -> list[float]:
     """Share of intermittent samples among the samples whose radius falls in each band (NaN if none).
 
@@ -144,7 +131,7 @@ def measure_run(run_dir: Path) -> dict:
     run_dir = Path(run_dir)
     scene, _ = load_scene(str(run_dir / "scene.toml"))
     ts = read_timeseries(run_dir)
-    labels, speeds = label_history(ts, scene)
+    labels, speeds = regimes.label_history(ts, scene)
     t, r = ts["time_s"], ts["radius_cm"]
     radii = regimes.transition_radii(t, r, labels, window_s=scene["observe"]["river_window_s"] / 2)
     fronts = speeds > 0

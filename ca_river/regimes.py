@@ -38,6 +38,9 @@ import math
 
 import numpy as np
 
+from . import stopup
+from .errors import SceneError
+
 LABELS = ("unstable", "continuous", "intermittent")
 
 
@@ -75,6 +78,23 @@ def classify(time_s, foot_flux_cm3, azimuth_deg, river_share, *, stopup_cm_s=Non
         one_river = shares.size > 0 and np.median(shares) >= share_min
         labels.append("continuous" if one_river and consistency >= consistency_min else "unstable")
     return labels
+
+
+def label_history(series: dict, scene: dict) -> tuple[list[str], np.ndarray]:
+    """Regime labels and stop-up speeds (cm/s, 0 where none) of a pile's samples.
+
+    ``series`` holds the time-series columns (``time_s``, ``radius_cm``, ``foot_flux_cm3``,
+    ``river_azimuth_deg``, ``river_share``, ``front_radius_cm``, ``front_azimuth_deg``), from a
+    run in progress or from its ``timeseries.csv``; the window is half ``observe.river_window_s``.
+    """
+    if "front_radius_cm" not in series:
+        raise SceneError("the run's timeseries.csv has no front_radius_cm column: it was written with "
+                         "observe.river off or by an older version; run it again.")
+    speeds = stopup.front_speed_cm_s(series["time_s"], series["front_radius_cm"], series["front_azimuth_deg"],
+                                     dx_cm=scene["lattice"]["dx_cm"], foot_radius=series["radius_cm"])
+    labels = classify(series["time_s"], series["foot_flux_cm3"], series["river_azimuth_deg"], series["river_share"],
+                      stopup_cm_s=speeds, window_s=scene["observe"]["river_window_s"] / 2)
+    return labels, speeds
 
 
 def intermittent_share(time_s, labels, window_s: float) -> np.ndarray:

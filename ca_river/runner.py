@@ -282,26 +282,21 @@ class _Run:
                       mobile_cm=(st["mobile"] * p.q_cm).astype(np.float32),
                       time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm))
 
-    def stopup_speeds(self):
-        """The stop-up front's uphill speed at every row so far (cm/s, 0 where none)."""
-        return stopup.front_speed_cm_s([r["time_s"] for r in self.rows], [r["front_radius_cm"] for r in self.rows],
-                                       [r["front_azimuth_deg"] for r in self.rows], dx_cm=self.params.dx_cm,
-                                       foot_radius=[r["radius_cm"] for r in self.rows])
-
-    def regimes(self, speeds=None) -> list[str]:
-        """The regime label of every row so far (a trailing window: earlier labels never change)."""
-        col = {c: [r[c] for r in self.rows] for c in ("time_s", "foot_flux_cm3", "river_azimuth_deg", "river_share")}
-        return regimes.classify(col["time_s"], col["foot_flux_cm3"], col["river_azimuth_deg"], col["river_share"],
-                                stopup_cm_s=self.stopup_speeds() if speeds is None else speeds,
-                                window_s=self.scene["observe"]["river_window_s"] / 2)
+    def labels(self) -> tuple[list[str], np.ndarray]:
+        """The regime label and stop-up speed of every row so far (trailing windows: earlier
+        values never change)."""
+        series = {c: np.array([r[c] for r in self.rows], dtype=float) for c in
+                  ("time_s", "radius_cm", "foot_flux_cm3", "river_azimuth_deg", "river_share",
+                   "front_radius_cm", "front_azimuth_deg")}
+        return regimes.label_history(series, self.scene)
 
     def write_timeseries(self) -> None:
         if not self.observe_river:
             write_csv(self.out / "timeseries.csv", self.columns, self.rows)
             return
-        speeds = self.stopup_speeds()
+        labels, speeds = self.labels()
         rows = [dict(row, stopup_front_cm_s=float(v), regime=label)
-                for row, label, v in zip(self.rows, self.regimes(speeds), speeds)]
+                for row, label, v in zip(self.rows, labels, speeds)]
         write_csv(self.out / "timeseries.csv", self.columns + DERIVED_COLUMNS, rows)
 
     def river_row(self, static_cm, mobile_cm, time_s) -> dict:
@@ -395,7 +390,7 @@ class _Run:
         return summary
 
     def river_summary(self) -> dict:
-        labels = self.regimes()
+        labels, _ = self.labels()
         radii = regimes.transition_radii([r["time_s"] for r in self.rows], [r["radius_cm"] for r in self.rows],
                                          labels, window_s=self.scene["observe"]["river_window_s"] / 2)
         return {"revolutions": self.tracker.revolutions, "direction": self.tracker.direction,
