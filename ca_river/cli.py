@@ -92,6 +92,9 @@ def _dispatch(args) -> int:
     from . import data
     from .scene import describe_keys, load_scene
 
+    workers = getattr(args, "workers", None)   # sweep and the experiments that run several piles
+    if workers is not None and workers < 1:
+        raise SceneError(f"--workers must be at least 1, not {workers}.")
     if args.command == "scenes":
         for name in data.names("scenes"):
             print(f"{name:16s} {_description('scenes', name)}")
@@ -112,8 +115,6 @@ def _dispatch(args) -> int:
     if args.command == "experiment" and args.name == "phase-diagram":
         from .phase_diagram import FAST, FULL, run_phase_diagram
 
-        if args.workers is not None and args.workers < 1:
-            raise SceneError(f"--workers must be at least 1, not {args.workers}.")
         out = args.out or Path("runs") / args.name
         rows = run_phase_diagram(out, FAST if args.fast else FULL, executor=args.executor, workers=args.workers)
         fmt = lambda v: "-" if not math.isfinite(v) else f"{v:.2f}"  # noqa: E731
@@ -124,7 +125,6 @@ def _dispatch(args) -> int:
         print(f"{out / 'phase_diagram.csv'}, {out / 'phase_diagram.png'}")
         return 0
     if args.command == "experiment" and args.name == "kinematics":
-        from .hele_shaw_experiment import parse_list
         from .kinematics import run_kinematics
 
         out = args.out or Path("runs") / args.name
@@ -171,8 +171,6 @@ def _dispatch(args) -> int:
     if args.command == "sweep":
         from .sweep import load_sweep, run_sweep
 
-        if args.workers is not None and args.workers < 1:
-            raise SceneError(f"--workers must be at least 1, not {args.workers}.")
         rows = run_sweep(load_sweep(args.file), args.out, executor=args.executor, workers=args.workers,
                          scheduler=args.scheduler, resume=args.resume, force=args.force, progress=not args.quiet)
         failed = [r for r in rows if r["status"] != "complete"]
@@ -227,8 +225,19 @@ def _dispatch(args) -> int:
     return 0
 
 
+def parse_list(text: str, name: str, kind=float) -> tuple:
+    """A comma-separated list of numbers from the command line; one sentence when it is not."""
+    try:
+        values = tuple(kind(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise SceneError(f"{name} must be comma-separated numbers, not {text!r}.") from None
+    if not values:
+        raise SceneError(f"{name} must list at least one value.")
+    return values
+
+
 def _hele_shaw(args) -> int:
-    from .hele_shaw_experiment import parse_list, run_hele_shaw
+    from .hele_shaw_experiment import run_hele_shaw
 
     out = args.out or Path("runs") / "hele-shaw"
     fast = args.fast
@@ -238,8 +247,6 @@ def _hele_shaw(args) -> int:
     duration = args.duration if args.duration is not None else (20.0 if fast else 300.0)
     if duration <= 0:
         raise SceneError(f"--duration must be positive, not {duration:g}.")
-    if args.workers is not None and args.workers < 1:
-        raise SceneError(f"--workers must be at least 1, not {args.workers}.")
     rows = run_hele_shaw(out, fluxes=fluxes, gaps=gaps, seeds=seeds, duration_s=duration,
                          size_cm=8.0 if fast else 22.0, executor=args.executor, workers=args.workers,
                          scheduler=args.scheduler, resume=args.resume, phase_diagram=args.phase_diagram,

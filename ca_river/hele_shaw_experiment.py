@@ -136,13 +136,3 @@ def plot_hele_shaw(path: Path, rows: list[dict], phase_diagram: Path | None = No
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
-
-def parse_list(text: str, name: str, kind=float) -> tuple:
-    """A comma-separated list of numbers from the command line; one sentence when it is not."""
-    try:
-        values = tuple(kind(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise SceneError(f"{name} must be comma-separated numbers, not {text!r}.") from None
-    if not values:
-        raise SceneError(f"{name} must list at least one value.")
-    return values

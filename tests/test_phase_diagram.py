@@ -83,3 +83,12 @@ def test_bad_input_is_one_sentence_and_exit_2(tmp_path, args):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("ca-river: error:")
+
+
+@pytest.mark.parametrize("name", ["kinematics", "hele-shaw"])
+def test_every_experiment_refuses_zero_workers(tmp_path, name):
+    # one check in the CLI for every command with --workers (kinematics used to start with 0)
+    proc = run_cli("experiment", name, "--workers", "0", "--out", str(tmp_path / "out"), timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "ca-river: error: --workers must be at least 1, not 0."
+    assert not (tmp_path / "out").exists()
