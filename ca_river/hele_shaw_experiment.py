@@ -123,8 +123,9 @@ def plot_hele_shaw(path: Path, rows: list[dict], phase_diagram: Path | None = No
     ax.plot([PAPER_POINT["x_ci_cm"]] * 2, PAPER_POINT["flux_cm3_s"], "k-", lw=3, alpha=0.6,
             label="paper, w = 4 mm (F as caption / text)")
     if phase_diagram is not None and Path(phase_diagram).is_file():
+        phase_lines = _read_phase_lines(Path(phase_diagram))
         for key, style in (("r2_cm", "--"), ("r3_cm", ":")):
-            pts = _read_phase_lines(Path(phase_diagram))[key]
+            pts = phase_lines[key]
             if pts:
                 r, f = np.array(pts).T
                 ax.plot(r, f, "k" + style, lw=1.2, label=f"sandpile {key[:2].upper()} (model)")
