@@ -12,8 +12,8 @@ import os
 import sys
 from pathlib import Path
 
-from . import __version__
-from .errors import SceneError
+from ca_river import __version__
+from ca_river.errors import SceneError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -89,8 +89,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args) -> int:
-    from . import data
-    from .scene import describe_keys, load_scene
+    from ca_river import data
+    from ca_river.model.scene import describe_keys, load_scene
 
     workers = getattr(args, "workers", None)   # sweep and the experiments that run several piles
     if workers is not None and workers < 1:
@@ -113,7 +113,7 @@ def _dispatch(args) -> int:
                 print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
         return 0
     if args.command == "experiment" and args.name == "phase-diagram":
-        from .phase_diagram import FAST, FULL, run_phase_diagram
+        from ca_river.experiments.phase_diagram import FAST, FULL, run_phase_diagram
 
         out = args.out or Path("runs") / args.name
         rows = run_phase_diagram(out, FAST if args.fast else FULL, executor=args.executor, workers=args.workers)
@@ -125,7 +125,7 @@ def _dispatch(args) -> int:
         print(f"{out / 'phase_diagram.csv'}, {out / 'phase_diagram.png'}")
         return 0
     if args.command == "experiment" and args.name == "kinematics":
-        from .kinematics import run_kinematics
+        from ca_river.experiments.kinematics import run_kinematics
 
         out = args.out or Path("runs") / args.name
         fluxes = parse_list(args.fluxes, "--fluxes", float) if args.fluxes else \
@@ -146,8 +146,8 @@ def _dispatch(args) -> int:
     if args.command == "experiment" and args.name == "hele-shaw":
         return _hele_shaw(args)
     if args.command == "experiment" and args.name == "convergence":
-        from .convergence import plan, report, run_convergence
-        from .runner import check_out_dir
+        from ca_river.experiments.convergence import plan, report, run_convergence
+        from ca_river.running.runner import check_out_dir
 
         if args.threads is not None and args.threads < 1:
             raise SceneError(f"--threads must be at least 1, not {args.threads}.")
@@ -158,8 +158,8 @@ def _dispatch(args) -> int:
         print(f"{out / 'convergence.csv'}")
         return 0
     if args.command == "experiment":
-        from .runner import check_out_dir
-        from .stability import run_stability
+        from ca_river.running.runner import check_out_dir
+        from ca_river.experiments.stability import run_stability
 
         out = args.out or Path("runs") / args.name
         check_out_dir(out, force=True)
@@ -169,7 +169,7 @@ def _dispatch(args) -> int:
         print(f"{out / 'stability.csv'}: {len(rows)} cases, {len(bad)} failing" + (f": {', '.join(bad)}" if bad else ""))
         return 1 if bad else 0
     if args.command == "sweep":
-        from .sweep import load_sweep, run_sweep
+        from ca_river.running.sweep import load_sweep, run_sweep
 
         rows = run_sweep(load_sweep(args.file), args.out, executor=args.executor, workers=args.workers,
                          scheduler=args.scheduler, resume=args.resume, force=args.force, progress=not args.quiet)
@@ -177,7 +177,7 @@ def _dispatch(args) -> int:
         print(f"{args.out}: {len(rows) - len(failed)} of {len(rows)} points complete; results in {args.out / 'results.csv'}")
         return 1 if failed else 0
     if args.command == "bench":
-        from .bench import main_bench
+        from ca_river.experiments.bench import main_bench
 
         try:
             sizes = tuple(int(x) for x in args.sizes.split(","))
@@ -187,13 +187,13 @@ def _dispatch(args) -> int:
             raise SceneError("--sizes must lie between 16 and 16384 cells a side.")
         return main_bench(args.json, args.arch, args.threads, sizes)
     if args.command == "render":
-        from .render import render_run
+        from ca_river.running.render import render_run
 
         print(render_run(args.run_dir))
         return 0
     if args.threads is not None and args.threads < 1:
         raise SceneError(f"--threads must be at least 1, not {args.threads}.")
-    from .runner import RunInterrupted, resume_run, run_scene
+    from ca_river.running.runner import RunInterrupted, resume_run, run_scene
 
     try:
         if args.resume is not None:
@@ -237,7 +237,7 @@ def parse_list(text: str, name: str, kind=float) -> tuple:
 
 
 def _hele_shaw(args) -> int:
-    from .hele_shaw_experiment import run_hele_shaw
+    from ca_river.experiments.hele_shaw_experiment import run_hele_shaw
 
     out = args.out or Path("runs") / "hele-shaw"
     fast = args.fast
@@ -259,8 +259,8 @@ def _hele_shaw(args) -> int:
 
 
 def _description(kind: str, name: str) -> str:
-    from . import data
-    from .scene import read_toml
+    from ca_river import data
+    from ca_river.model.scene import read_toml
 
     try:
         return str(read_toml(data.find(kind, name)).get("description", ""))

@@ -1,7 +1,8 @@
-"""Where the built-in data lives: ``rules/`` presets and ``experiments/scenes/``.
+"""Where the built-in data lives: the ``rules/`` presets and the ``ca_river/scenes/`` scenes.
 
-In a source checkout they are the top-level folders; a wheel carries copies under
-``ca_river/_data`` (see ``pyproject.toml``), so a plain ``pip install .`` finds them too.
+The scenes are package data and travel in the wheel as they are; the presets are the
+top-level ``rules/`` folder in a source checkout, and a wheel carries a copy under
+``ca_river/_data/rules`` (see ``pyproject.toml``), so a plain ``pip install .`` finds both.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from pathlib import Path
 _PACKAGE = Path(__file__).resolve().parent
 _FOLDERS = {
     "rules": (_PACKAGE / "_data" / "rules", _PACKAGE.parent / "rules"),
-    "scenes": (_PACKAGE / "_data" / "scenes", _PACKAGE.parent / "experiments" / "scenes"),
+    "scenes": (_PACKAGE / "scenes",),
 }
 
 

@@ -33,10 +33,10 @@ import time
 
 import numpy as np
 
-from ca_river.engine import Engine, init_taichi
-from ca_river.params import INV_DIST, STENCIL, VEL_ONE, make_params
-from ca_river.river import bilinear
-from ca_river.scene import load_scene
+from ca_river.model.engine import Engine, init_taichi
+from ca_river.model.params import INV_DIST, STENCIL, VEL_ONE, make_params
+from ca_river.observe.river import bilinear
+from ca_river.model.scene import load_scene
 
 
 def footprint(h_cm: np.ndarray, ci: float, cj: float, dx: float, foot_cm: float,

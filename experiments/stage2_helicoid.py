@@ -42,35 +42,20 @@ import time
 
 import numpy as np
 
-from ca_river.engine import Engine, init_taichi
-from ca_river.params import make_params
-from ca_river.river import bilinear
-from ca_river.scene import load_scene
+from ca_river.model.engine import Engine, init_taichi
+from ca_river.model.initial import helicoid_state
+from ca_river.model.params import make_params
+from ca_river.observe.river import bilinear
+from ca_river.model.scene import load_scene
 
 FOOT_CM = 0.04
 
 
 def build_helicoid(p, scene, R0, delta_r, theta_s, crater_r, crater_depth, mirror=False):
-    n = p.nx
-    c = (n - 1) / 2.0
-    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    x = (ii - c) * p.dx_cm
-    y = (jj - c) * p.dx_cm
-    r = np.hypot(x, y)
-    th = np.mod(np.arctan2(y, x) - theta_s, 2 * math.pi)
-    if mirror:   # the foot radius rises towards -theta: the step faces the other way, omega < 0 predicted
-        th = np.mod(-(np.arctan2(y, x) - theta_s), 2 * math.pi)
-    frac = th / (2 * math.pi)
-    rf = R0 + delta_r * frac
-    tan0 = math.tan(math.radians(scene["material"]["rest_angle_deg"]))
-    h = tan0 * np.maximum(rf - r, 0.0)
-    rim_low = tan0 * (R0 - crater_r)
-    floor = rim_low - crater_depth
-    inside = r < crater_r
-    h = np.where(inside, np.minimum(h, floor + (rim_low - floor) * (r / crater_r) ** 2), h)
-    q = np.rint(h / p.q_cm).astype(np.int64)
-    z = np.zeros((n, n), dtype=np.int32)
-    return {"static": q.astype(np.int32), "mobile": z, "vel_x": z.copy(), "vel_y": z.copy()}
+    st = helicoid_state(p, scene, R0, delta_r, theta_s, crater_r, crater_depth)
+    if mirror:   # the step faces the other way: omega < 0 predicted
+        st = {k: np.ascontiguousarray(v[::-1, :]) for k, v in st.items()}
+    return st
 
 
 class Geometry:

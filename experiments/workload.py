@@ -37,10 +37,10 @@ os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
 import taichi as ti  # noqa: E402
 
-from ca_river.engine import Engine, init_taichi  # noqa: E402
-from ca_river.observables import FOOT_THRESHOLD_CM, footprint_radius_cm  # noqa: E402
-from ca_river.params import BLOCK, make_params  # noqa: E402
-from ca_river.scene import load_scene  # noqa: E402
+from ca_river.model.engine import Engine, init_taichi  # noqa: E402
+from ca_river.observe.observables import FOOT_THRESHOLD_CM, footprint_radius_cm  # noqa: E402
+from ca_river.model.params import BLOCK, make_params  # noqa: E402
+from ca_river.model.scene import load_scene  # noqa: E402
 
 
 def grow(radius_cm: float, skip: bool, table_cm: float, wall_limit_s: float, threads: int | None = None,

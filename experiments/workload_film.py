@@ -16,10 +16,10 @@ import numpy as np
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
-from ca_river.engine import Engine, init_taichi  # noqa: E402
-from ca_river.observables import FOOT_THRESHOLD_CM, footprint_radius_cm  # noqa: E402
-from ca_river.params import make_params  # noqa: E402
-from ca_river.scene import load_scene  # noqa: E402
+from ca_river.model.engine import Engine, init_taichi  # noqa: E402
+from ca_river.observe.observables import FOOT_THRESHOLD_CM, footprint_radius_cm  # noqa: E402
+from ca_river.model.params import make_params  # noqa: E402
+from ca_river.model.scene import load_scene  # noqa: E402
 
 
 def main() -> None:

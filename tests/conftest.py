@@ -7,9 +7,9 @@ import pytest
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
-from ca_river.engine import Engine, init_taichi  # noqa: E402
-from ca_river.params import make_params  # noqa: E402
-from ca_river.scene import load_scene  # noqa: E402
+from ca_river.model.engine import Engine, init_taichi  # noqa: E402
+from ca_river.model.params import make_params  # noqa: E402
+from ca_river.model.scene import load_scene  # noqa: E402
 
 #: A small, fast scene: 3 cm of table at 1 mm cells.
 SMALL = ["lattice.size_cm=3", "source.flux_cm3_s=0.5"]
@@ -35,7 +35,7 @@ def wait_for_checkpoint_step(out, at_least, proc, timeout=120):
     """Wait until the run ``proc`` writing into ``out`` has checkpointed step ``at_least``; return that step."""
     import time
 
-    from ca_river.io import read_npz
+    from ca_river.running.io import read_npz
 
     t0 = time.time()
     while time.time() - t0 < timeout:

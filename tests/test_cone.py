@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ca_river.observables import radius_by_azimuth_cm
+from ca_river.observe.observables import radius_by_azimuth_cm
 from conftest import build, steps_for
 
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ca_river.convergence import COLUMNS, Point, observed_order, run_convergence
+from ca_river.experiments.convergence import COLUMNS, Point, observed_order, run_convergence
 
 TINY = {"pile": ("bcii", ["rules.preset=river", "lattice.size_cm=2.4", "run.duration_s=2.5",
                           "run.snapshot_every_s=2.5", "observe.river=false", "material.saltation_cm=0.2"])}

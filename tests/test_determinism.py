@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from ca_river.io import read_npz
+from ca_river.running.io import read_npz
 from conftest import run_cli
 
 SCENE = ["--set", "run.duration_s=1.5", "--set", "lattice.size_cm=3", "--set", "run.snapshot_every_s=0.75",

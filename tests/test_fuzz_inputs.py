@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ca_river.errors import SceneError
-from ca_river.scene import SCHEMA, load_scene, parse_set, resolve_scene
+from ca_river.model.scene import SCHEMA, load_scene, parse_set, resolve_scene
 from conftest import to_toml
 
 FUZZ = settings(max_examples=1500, deadline=None, suppress_health_check=[HealthCheck.too_slow])

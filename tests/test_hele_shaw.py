@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from ca_river import hele_shaw
-from ca_river.hele_shaw_experiment import COLUMNS, run_hele_shaw
-from ca_river.runner import run_scene
-from ca_river.scene import load_scene
+from ca_river.observe import hele_shaw
+from ca_river.experiments.hele_shaw_experiment import COLUMNS, run_hele_shaw
+from ca_river.running.runner import run_scene
+from ca_river.model.scene import load_scene
 from conftest import run_cli, wait_for_checkpoint_step
 
 

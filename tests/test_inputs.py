@@ -5,7 +5,7 @@ import json
 import pytest
 
 from ca_river.errors import SceneError
-from ca_river.scene import load_scene, parse_set, resolve_scene
+from ca_river.model.scene import load_scene, parse_set, resolve_scene
 from conftest import run_cli
 
 
@@ -101,7 +101,7 @@ def test_cli_run_writes_every_output_and_refuses_to_overwrite(tmp_path):
 def test_readme_documents_every_scene_key():
     from pathlib import Path
 
-    from ca_river.scene import describe_keys
+    from ca_river.model.scene import describe_keys
 
     readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     missing = [name for name, *_ in describe_keys() if f"`{name}`" not in readme]
@@ -121,7 +121,7 @@ def test_a_disk_too_small_for_the_run_is_refused_before_it_starts(tmp_path, monk
     import shutil
     from collections import namedtuple
 
-    from ca_river.runner import check_disk_space
+    from ca_river.running.runner import check_disk_space
 
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10**6, 10**6 - 1000, 1000))

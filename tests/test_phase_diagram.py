@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from ca_river import phase_diagram as pd
+from ca_river.experiments import phase_diagram as pd
 from conftest import run_cli
 
 

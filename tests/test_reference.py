@@ -8,7 +8,7 @@ after every step. On a mismatch the message names the first pass whose scratch d
 import numpy as np
 import pytest
 
-from ca_river.reference import ReferenceStepper, isqrt
+from ca_river.model.reference import ReferenceStepper, isqrt
 from conftest import build
 
 BASE = ["lattice.size_cm=2.4", "source.flux_cm3_s=0.8"]

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ca_river.regimes import classify, intermittent_share, transition_radii
+from ca_river.observe.regimes import classify, intermittent_share, transition_radii
 
 T = np.arange(0.0, 300.0, 0.5)
 

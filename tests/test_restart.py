@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from ca_river.io import read_npz
+from ca_river.running.io import read_npz
 from conftest import run_cli, wait_for_checkpoint_step
 
 SETS = ["--set", "run.duration_s=8", "--set", "lattice.size_cm=3", "--set", "run.checkpoint_every_s=1",
@@ -89,7 +89,7 @@ def test_signals_stop_at_a_step_boundary_with_a_checkpoint(tmp_path, reference, 
 
 
 def test_checkpoints_load_without_pickle(tmp_path):
-    from ca_river.io import write_npz
+    from ca_river.running.io import write_npz
 
     path = tmp_path / "evil.npz"
     np.savez(path, obj=np.array([{"a": 1}], dtype=object))

@@ -2,20 +2,14 @@
 and the helicoid reflected with the run's random fields gives the mirrored river, bit for bit
 (no built-in handedness)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from ca_river import river
-from ca_river.observables import footprint_radius_cm
+from ca_river.model.initial import helicoid_state
+from ca_river.observe import river
+from ca_river.observe.observables import footprint_radius_cm
 from conftest import build, steps_for
 
-_spec = importlib.util.spec_from_file_location(
-    "stage2_helicoid", Path(__file__).resolve().parent.parent / "experiments" / "stage2_helicoid.py")
-stage2 = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(stage2)
 
 
 def _turns(seed: int, mirror: bool) -> tuple[float, float, dict]:
@@ -26,10 +20,10 @@ def _turns(seed: int, mirror: bool) -> tuple[float, float, dict]:
     sets = ["lattice.size_cm=12", "rules.preset=river", f"run.seed={seed}", f"run.mirror={str(mirror).lower()}"]
     eng = build(sets)
     p = eng.p
-    from ca_river.scene import load_scene
+    from ca_river.model.scene import load_scene
 
     scene, _ = load_scene("bcii", sets)
-    st = stage2.build_helicoid(p, scene, 3.5, 0.4, 0.0, 1.5, 0.2)
+    st = helicoid_state(p, scene, 3.5, 0.4, 0.0, 1.5, 0.2)
     if mirror:
         st = {key: np.ascontiguousarray(value[::-1, :]) for key, value in st.items()}
     eng.load_state(st)

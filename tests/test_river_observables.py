@@ -1,4 +1,4 @@
-"""Revolving-river observables (ca_river.river) on synthetic fields with known answers."""
+"""Revolving-river observables (ca_river.observe.river) on synthetic fields with known answers."""
 
 import json
 import math
@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from ca_river.observables import footprint_radius_cm
-from ca_river.river import (RiverTracker, bin_centres_deg, crater_crest, foot_flux_by_azimuth,
+from ca_river.observe.observables import footprint_radius_cm
+from ca_river.observe.river import (RiverTracker, bin_centres_deg, crater_crest, foot_flux_by_azimuth,
                             footprint_radius_by_azimuth, frame_angles_deg, height_by_azimuth,
                             height_step, helicoid_jump, river_azimuth_deg, river_frame, river_share,
                             slope_by_azimuth, theta_c_deg)
@@ -246,8 +246,8 @@ def test_theta_c_edge_cases():
 
 
 def test_kinematics_profile_plots_are_written(tmp_path):
-    from ca_river import river
-    from ca_river.kinematics import plot_profiles
+    from ca_river.observe import river
+    from ca_river.experiments.kinematics import plot_profiles
 
     angles = river.frame_angles_deg(72)
     rows = [{"flux_cm3_s": 0.5, "seed": 1, "boundary": "bcii",

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from ca_river.params import VEL_ONE
-from ca_river.stability import max_static_slope
+from ca_river.model.params import VEL_ONE
+from ca_river.experiments.stability import max_static_slope
 from conftest import SMALL, build, steps_for
 
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from ca_river.stability import CASES, run_case
+from ca_river.experiments.stability import CASES, run_case
 
 FAST = [c for c in CASES if "8192" not in c[0] and "10^7" not in c[0]]
 

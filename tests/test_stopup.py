@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from ca_river import regimes
-from ca_river.stopup import front_radius_cm, front_speed_cm_s
+from ca_river.observe import regimes
+from ca_river.observe.stopup import front_radius_cm, front_speed_cm_s
 
 DX = 0.1
 N = 101

@@ -7,8 +7,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ca_river.errors import SceneError
-from ca_river.scene import SCHEMA
-from ca_river.sweep import load_sweep, run_sweep
+from ca_river.model.scene import SCHEMA
+from ca_river.running.sweep import load_sweep, run_sweep
 from conftest import run_cli, to_toml
 
 SWEEP = '''scene = "bcii"

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ca_river import topography as topo
+from ca_river.observe import topography as topo
 
 DX = 0.1
 N = 201

@@ -1,0 +1,2 @@
+"""Experiment drivers behind ``ca-river experiment``, ``stability`` and ``bench``: each
+runs a set of scenes and turns their run folders into tables and figures."""

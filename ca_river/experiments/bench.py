@@ -1,0 +1,251 @@
+"""``ca-river bench``: the full step's speed against the numpy reference and the memory bandwidth.
+
+Every figure is a median of repeats measured in the same run, and the table reports
+ratios (engine over numpy, engine traffic over the measured copy bandwidth), since the
+machine's speed varies from run to run.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ca_river.model.params import make_params
+from ca_river.model.scene import available_memory_bytes, resolve_scene
+
+#: Bytes of state each cell reads and writes in one step: every field touched by a pass
+#: counted once per pass (neighbour reads hit the cache). Default rules (saltation and
+#: quenched noise on). Pass 1 reads h, m, v, Phi0, flight and writes h2, m2, surf, v;
+#: pass 2 reads h2, m2, v, surf, flight, Phi0 and writes 8 shares, v2, flight2; pass 3
+#: reads m2, h2, 8 shares, v2, flight2 and writes h, m, v, flight.
+BYTES_PER_CELL_STEP = (4 + 4 + 8 + 8 + 4) + (4 + 4 + 8 + 8) + (4 + 4 + 8 + 8 + 4 + 8) + (32 + 8 + 4) \
+    + (4 + 4 + 32 + 8 + 4) + (4 + 4 + 8 + 4)
+#: Bytes the numpy reference needs per cell (int64 temporaries), for its memory check.
+NUMPY_BYTES_PER_CELL = 600
+
+
+def _scene_for(n: int, dx_cm: float = 0.1, serial_max_cells: int = 0) -> dict:
+    return resolve_scene({"lattice": {"size_cm": n * dx_cm, "dx_cm": dx_cm},
+                          "source": {"flux_cm3_s": 1.0}, "run": {"seed": 7},
+                          "numerics": {"serial_max_cells": serial_max_cells}})
+
+
+def small_lattice_rows(sizes=(16, 32, 64, 128), progress=print) -> list[dict]:
+    """Microseconds per step on small lattices: one launch per step against 64 serial steps per launch (CPU)."""
+    from ca_river.model.engine import Engine
+
+    import taichi as ti
+
+    rows = []
+    for n in sizes:
+        per_step = {}
+        for mode, serial in (("launch", 0), ("serial", n * n)):
+            params = make_params(_scene_for(n, serial_max_cells=serial))
+            eng = Engine(params)
+            eng.load_state(busy_state(params))
+            eng.advance(64)
+            ti.sync()
+
+            def steps(k):
+                eng.advance(k)
+                ti.sync()
+
+            per_step[mode] = 1e6 / (_median_rate(steps, 1, min_time=0.2))
+        row = {"lattice": f"{n}x{n}", "cells": n * n, "launch_per_step_us": per_step["launch"],
+               "serial_per_step_us": per_step["serial"], "serial_speedup": per_step["launch"] / per_step["serial"]}
+        rows.append(row)
+        progress(f"{row['lattice']:>10} {row['launch_per_step_us']:12.1f} {row['serial_per_step_us']:12.1f} "
+                 f"{row['serial_speedup']:8.2f}x")
+    return rows
+
+
+def busy_state(params, seed: int = 7) -> dict[str, np.ndarray]:
+    """A state in which every cell works: a noisy cone at Phi0 under a moving layer."""
+    n = params.nx
+    rng = np.random.default_rng(seed)
+    ii, jj = np.indices((n, n))
+    c = (n - 1) / 2
+    r = np.hypot(ii - c, jj - c)
+    slope_q = params.rest_slope / 65536.0 * 0.98            # quanta per cell, just below Phi0
+    static = np.maximum(0.0, (c - r) * slope_q) + rng.integers(0, 8, (n, n))
+    speed = rng.integers(0, params.vmax, (n, n))
+    angle = rng.uniform(0, 2 * np.pi, (n, n))
+    return {"static": static.astype(np.int32), "mobile": rng.integers(20, 200, (n, n)).astype(np.int32),
+            "vel_x": (speed * np.cos(angle)).astype(np.int32), "vel_y": (speed * np.sin(angle)).astype(np.int32),
+            "flight": np.zeros((n, n), np.int32)}
+
+
+def _median_rate(run_once, cells: int, min_time: float = 0.3, repeats: int = 3) -> float:
+    """Cell-updates per second: the median over repeats of a batch lasting at least ``min_time``."""
+    rates = []
+    batch = 1
+    for _ in range(repeats):
+        while True:
+            t0 = time.perf_counter()
+            run_once(batch)
+            dt = time.perf_counter() - t0
+            if dt >= min_time or batch >= 4096:
+                break
+            batch *= 2
+        rates.append(cells * batch / dt)
+    return statistics.median(rates)
+
+
+def stream_gb_s(n_bytes: int = 1 << 28, repeats: int = 5) -> float:
+    """A STREAM-like copy on the engine's backend: bytes read plus written per second (GB/s)."""
+    import taichi as ti
+
+    n = n_bytes // 4
+    src = ti.field(ti.i32, n)
+    dst = ti.field(ti.i32, n)
+
+    @ti.kernel
+    def copy():
+        for i in src:
+            dst[i] = src[i]
+
+    copy()
+    ti.sync()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        copy()
+        ti.sync()
+        times.append(time.perf_counter() - t0)
+    return 2 * n * 4 / statistics.median(times) / 1e9
+
+
+def launch_overhead_us(repeats: int = 2000) -> float:
+    """Cost of one empty kernel launch from Python (microseconds)."""
+    import taichi as ti
+
+    flag = ti.field(ti.i32, ())
+
+    @ti.kernel
+    def nothing():
+        flag[None] = 0
+
+    nothing()
+    ti.sync()
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        nothing()
+    ti.sync()
+    return (time.perf_counter() - t0) / repeats * 1e6
+
+
+def compile_seconds(arch: str, cached: bool) -> float:
+    """Seconds from a fresh process's Engine to its first finished step, with or without the offline cache."""
+    code = (
+        "import os, time, taichi as ti\n"
+        "from ca_river.model.params import make_params\nfrom ca_river.model.scene import resolve_scene\n"
+        "from ca_river.model.engine import Engine\n"
+        f"ti.init(arch=ti.{'cpu' if arch == 'cpu' else arch}, offline_cache={cached}, log_level=ti.ERROR)\n"
+        "e = Engine(make_params(resolve_scene({'lattice': {'size_cm': 3.2}})))\n"
+        "t0 = time.perf_counter(); e.advance(1); ti.sync(); print(time.perf_counter() - t0)\n"
+    )
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    runs = 2 if cached else 1   # the first cached run fills the cache
+    out = None
+    for _ in range(runs):
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+        if res.returncode != 0:
+            return float("nan")
+        out = float(res.stdout.strip().splitlines()[-1])
+    return out
+
+
+def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | None = None,
+              numpy_max: int = 4096, progress=print) -> dict:
+    """Measure the table; returns ``{"rows": [...], "machine": {...}}``."""
+    from ca_river.model.engine import Engine, init_taichi
+    from ca_river.model.reference import ReferenceStepper
+
+    import taichi as ti
+
+    arch_used = init_taichi(arch, threads)
+    # Mesa's software Vulkan device refuses buffers of 256 MB; GPUs and the CPU take them
+    stream = stream_gb_s(1 << 28 if arch_used in ("x64", "arm64", "cuda") else 1 << 24)
+    progress(f"copy bandwidth: {stream:.1f} GB/s")
+    launch = launch_overhead_us()
+    rows = []
+    avail = available_memory_bytes() or 0
+    for n in sizes:
+        params = make_params(_scene_for(n))
+        state = busy_state(params)
+        try:
+            eng = Engine(params)
+            eng.load_state(state)
+            eng.advance(1)
+            ti.sync()
+        except RuntimeError as exc:   # e.g. a software Vulkan device's dispatch limit
+            progress(f"{n}x{n}: the {arch_used} device refused this lattice ({str(exc).strip()[:60]}); skipped")
+            continue
+
+        def engine_steps(k):
+            eng.advance(k)
+            ti.sync()
+
+        engine_rate = _median_rate(engine_steps, n * n)
+        numpy_rate = None
+        if n <= numpy_max and n * n * NUMPY_BYTES_PER_CELL < avail / 2:
+            ref = ReferenceStepper(params)
+            ref.load_state(state)
+            numpy_rate = _median_rate(ref.advance, n * n, min_time=0.3, repeats=3 if n <= 1024 else 1)
+            del ref
+        del eng
+        engine_gb_s = engine_rate * BYTES_PER_CELL_STEP / 1e9
+        row = {
+            "lattice": f"{n}x{n}", "cells": n * n,
+            "engine_cells_per_s": engine_rate,
+            "numpy_cells_per_s": numpy_rate,
+            "speedup_vs_numpy": engine_rate / numpy_rate if numpy_rate else None,
+            "bytes_per_cell": BYTES_PER_CELL_STEP,
+            "stream_gb_s": stream,
+            "bandwidth_fraction": engine_gb_s / stream,
+        }
+        rows.append(row)
+        progress(format_row(row))
+    small = []
+    if arch_used in ("x64", "arm64"):
+        progress(f"{'small':>10} {'launch/step us':>12} {'serial us':>12} {'speed-up':>8}   (numerics.serial_max_cells)")
+        small = small_lattice_rows(progress=progress)
+    machine = {"arch": arch_used, "threads": threads or os.cpu_count(), "launch_overhead_us": launch,
+               "small_lattices": small,
+               "compile_cold_s": compile_seconds("cpu" if arch_used in ("x64", "arm64") else arch_used, False),
+               "compile_cached_s": compile_seconds("cpu" if arch_used in ("x64", "arm64") else arch_used, True)}
+    return {"rows": rows, "machine": machine}
+
+
+def format_row(row: dict) -> str:
+    np_rate = f"{row['numpy_cells_per_s'] / 1e6:9.2f}" if row["numpy_cells_per_s"] else "  skipped"
+    ratio = f"{row['speedup_vs_numpy']:7.1f}x" if row["speedup_vs_numpy"] else "      - "
+    return (f"{row['lattice']:>10} {row['engine_cells_per_s'] / 1e6:10.1f} {np_rate} {ratio} "
+            f"{row['bytes_per_cell']:6d} {row['stream_gb_s']:7.1f} {row['bandwidth_fraction'] * 100:8.1f} %")
+
+
+HEADER = (f"{'lattice':>10} {'engine M/s':>10} {'numpy M/s':>9} {'ratio':>8} {'B/cell':>6} "
+          f"{'copy GB/s':>7} {'of bandwidth':>10}")
+
+
+def main_bench(json_path: Path | None, arch: str, threads: int | None, sizes) -> int:
+    print(HEADER)
+    result = run_bench(sizes=sizes, arch=arch, threads=threads, progress=lambda line: print(line, flush=True))
+    m = result["machine"]
+    print(f"arch {m['arch']}, threads {m['threads']}, launch overhead {m['launch_overhead_us']:.1f} us, "
+          f"compile cold {m['compile_cold_s']:.2f} s, with offline cache {m['compile_cached_s']:.2f} s")
+    if json_path:
+        from ca_river.running.io import write_json
+
+        write_json(Path(json_path), result["rows"])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main_bench(None, "cpu", None, (256, 1024)))

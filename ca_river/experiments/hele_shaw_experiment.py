@@ -1,0 +1,139 @@
+"""``ca-river experiment hele-shaw``: the critical length x_ci against flux and gap (the paper's Fig. 10).
+
+Sweeps the built-in ``hele_shaw`` scene over fluxes, gaps and seeds with the sweep
+runner (local pool or Dask), reads ``x_ci_cm`` from each run's ``summary.json`` and
+writes ``hele_shaw.csv`` (``gap_cm, flux_cm3_s, seed, x_ci_cm``, empty where the heap
+never turned intermittent) and ``hele_shaw.png`` (x_ci across, F up, one line per gap;
+the sandpile's r2 and r3 lines overlaid when a ``phase_diagram.csv`` is given).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ca_river.errors import SceneError
+from ca_river.observe.hele_shaw import summarise
+from ca_river.running.io import read_timeseries, write_csv
+from ca_river.model.scene import load_scene
+from ca_river.running.sweep import Sweep, run_sweep
+
+COLUMNS = ["gap_cm", "flux_cm3_s", "seed", "x_ci_cm", "t_ci_s", "stall_share_before", "stall_share_after",
+           "x_ci_feed_cm", "t_ci_feed_s", "starved_share_before", "starved_share_after",
+           "stopup_share_before", "stopup_share_after", "final_foot_x_cm", "reached_open_end", "run_dir"]
+#: The paper's one number: x_ci of about 7 cm at w = 0.4 cm, for F given as 0.125 (caption) or 0.25 (text).
+PAPER_POINT = {"gap_cm": 0.4, "x_ci_cm": 7.0, "flux_cm3_s": (0.125, 0.25)}
+
+
+def run_hele_shaw(out: Path, *, fluxes=(0.125, 0.25, 0.5), gaps=(0.4, 0.8, 1.2), seeds=(1,),
+                  duration_s: float = 300.0, size_cm: float = 22.0, executor: str = "local",
+                  workers: int | None = None, scheduler: str | None = None, resume: bool = False,
+                  phase_diagram: Path | None = None, progress: bool = True) -> list[dict]:
+    """Run the sweep into ``out`` and write ``hele_shaw.csv`` and ``hele_shaw.png``; return the rows.
+
+    Parameters
+    ----------
+    out : Path
+        Output folder; the sweep's run folders go to ``out/sweep``.
+    fluxes : sequence of float
+        Volume fluxes F (cm^3/s).
+    gaps : sequence of float
+        Plate gaps w (cm).
+    seeds : sequence of int
+        Seeds of the random rounding and of the quenched Phi0 scatter.
+    duration_s : float
+        Simulated time of each heap (s).
+    size_cm : float
+        Length of the cell's base (cm).
+    phase_diagram : Path, optional
+        A ``phase_diagram.csv`` whose r2 and r3 lines are drawn over the plot.
+    """
+    out = Path(out)
+    sweep = Sweep(scene="hele_shaw", fixed={"run.duration_s": float(duration_s), "lattice.size_cm": float(size_cm)},
+                  values={"boundary.gap_cm": [float(g) for g in gaps], "source.flux_cm3_s": [float(f) for f in fluxes],
+                          "run.seed": [int(s) for s in seeds]})
+    sweep_rows = run_sweep(sweep, out / "sweep", executor=executor, workers=workers, scheduler=scheduler,
+                           resume=resume, force=not resume, progress=progress)
+    rows = []
+    for srow in sweep_rows:
+        run_dir = Path(srow["run_dir"])
+        hs = measure_cell(run_dir)
+        row = {"gap_cm": srow["boundary.gap_cm"], "flux_cm3_s": srow["source.flux_cm3_s"], "seed": srow["run.seed"],
+               "run_dir": str(run_dir)}
+        for key in COLUMNS[3:-1]:
+            value = hs.get(key)
+            row[key] = "" if value is None or (isinstance(value, float) and not math.isfinite(value)) else value
+        rows.append(row)
+    write_csv(out / "hele_shaw.csv", COLUMNS, rows)
+    plot_hele_shaw(out / "hele_shaw.png", rows, phase_diagram)
+    return rows
+
+
+def measure_cell(run_dir: Path) -> dict:
+    """The ``hele_shaw`` numbers of a finished run folder, measured again from its time series
+    (so that folders written by an older version are measured by this one's criteria); {} if unreadable."""
+    run_dir = Path(run_dir)
+    try:
+        scene, _ = load_scene(str(run_dir / "scene.toml"))
+        return summarise(read_timeseries(run_dir), scene, scene["lattice"]["dx_cm"])
+    except (OSError, KeyError, ValueError, IndexError, SceneError):
+        return {}
+
+
+def _read_phase_lines(path: Path) -> dict[str, list[tuple[float, float]]]:
+    """(radius, flux) points of the r2 and r3 lines of a phase_diagram.csv, seed means per flux."""
+    lines: dict[str, dict[float, list[float]]] = {"r2_cm": {}, "r3_cm": {}}
+    with open(path, newline="") as fh:
+        for row in csv.DictReader(fh):
+            for key in lines:
+                if row.get(key) not in (None, ""):
+                    lines[key].setdefault(float(row["flux_cm3_s"]), []).append(float(row[key]))
+    return {k: sorted((float(np.mean(v)), f) for f, v in pts.items()) for k, pts in lines.items()}
+
+
+def plot_hele_shaw(path: Path, rows: list[dict], phase_diagram: Path | None = None) -> None:
+    """The paper's Fig. 10: x_ci across, F up, one line per gap (seed means, seeds as dots)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    gaps = sorted({float(r["gap_cm"]) for r in rows})
+    colours = plt.cm.viridis(np.linspace(0.1, 0.85, max(len(gaps), 1)))
+    for gap, colour in zip(gaps, colours):
+        pts = [(float(r["flux_cm3_s"]), float(r["x_ci_cm"])) for r in rows
+               if float(r["gap_cm"]) == gap and r["x_ci_cm"] != ""]
+        if not pts:
+            continue
+        f, x = np.array(pts).T
+        ax.plot(x, f, "o", color=colour, alpha=0.45, ms=4)
+        fl = sorted(set(f))
+        ax.plot([x[f == v].mean() for v in fl], fl, "-", color=colour, lw=1.6, label=f"model, w = {gap * 10:g} mm")
+        feed = [(float(r["flux_cm3_s"]), float(r["x_ci_feed_cm"])) for r in rows
+                if float(r["gap_cm"]) == gap and r.get("x_ci_feed_cm", "") != ""]
+        if feed:
+            f2, x2 = np.array(feed).T
+            fl2 = sorted(set(f2))
+            ax.plot([x2[f2 == v].mean() for v in fl2], fl2, "--", color=colour, lw=1.0,
+                    label="  (toe no longer fed)" if gap == gaps[0] else None)
+    ax.plot([PAPER_POINT["x_ci_cm"]] * 2, PAPER_POINT["flux_cm3_s"], "k-", lw=3, alpha=0.6,
+            label="paper, w = 4 mm (F as caption / text)")
+    if phase_diagram is not None and Path(phase_diagram).is_file():
+        phase_lines = _read_phase_lines(Path(phase_diagram))
+        for key, style in (("r2_cm", "--"), ("r3_cm", ":")):
+            pts = phase_lines[key]
+            if pts:
+                r, f = np.array(pts).T
+                ax.plot(r, f, "k" + style, lw=1.2, label=f"sandpile {key[:2].upper()} (model)")
+    ax.set_xlabel("heap length at the transition x_ci (cm)")
+    ax.set_ylabel("flux F (cm$^3$/s)")
+    ax.set_title("continuous (left) to intermittent (right): Hele-Shaw cell", fontsize=9)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+

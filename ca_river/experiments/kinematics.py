@@ -1,0 +1,197 @@
+"""``ca-river experiment kinematics``: the revolving river measured against the paper's laws.
+
+Grows BCII piles at several fluxes and seeds (and one BCI pile) with the ``river`` rule
+preset, then measures from each run's time series and last snapshot: the direction and
+number of revolutions after the river settles (the first ``continuous`` stretch), the
+exponents of omega against r and t, the ratio of omega to the mass balance
+2F / (r^2 delta_r tan Phi0) (with the measured delta_r and Phi0), the slope inside the
+river and far from it, and theta_c where the crater's crest begins behind the river.
+Writes ``kinematics.csv``, ``omega_vs_radius.png``, ``omega_vs_time.png``,
+``slope_vs_azimuth.png``, ``crater.png`` and ``river.gif`` (the run that turned most).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ca_river.observe import river
+from ca_river.running.io import read_npz, read_timeseries, write_csv
+from ca_river.observe.observables import impact_centre
+from ca_river.model.scene import load_scene
+
+COLUMNS = ["flux_cm3_s", "seed", "boundary", "direction", "revolutions", "omega_r_exponent", "omega_t_exponent",
+           "omega_law_ratio", "omega_law_ratio_runout", "delta_r_cm", "river_slope_deg", "far_slope_deg", "theta_c_deg", "onset_radius_cm",
+           "run_dir"]
+
+
+def measure_run(run_dir: Path) -> dict:
+    """The kinematic row of one finished run folder (see :data:`COLUMNS`)."""
+    run_dir = Path(run_dir)
+    scene, _ = load_scene(str(run_dir / "scene.toml"))
+    ts = read_timeseries(run_dir)
+    flux = scene["source"]["flux_cm3_s"]
+    t, r, az, omega = ts["time_s"], ts["radius_cm"], ts["river_azimuth_deg"], ts["omega_rad_s"]
+    continuous = ts["regime"] == "continuous"
+    row = {"flux_cm3_s": flux, "seed": scene["run"]["seed"], "boundary": scene["boundary"]["kind"],
+           "run_dir": str(run_dir)}
+    nan = math.nan
+    if not continuous.any():
+        row.update(direction=0, revolutions=0.0, omega_r_exponent=nan, omega_t_exponent=nan, omega_law_ratio=nan,
+                   omega_law_ratio_runout=nan,
+                   delta_r_cm=nan, river_slope_deg=nan, far_slope_deg=nan, theta_c_deg=nan, onset_radius_cm=nan)
+        return row
+    onset = int(np.argmax(continuous))
+    after = slice(onset, None)
+    ok = np.isfinite(az[after])
+    turned = (az[after][ok][-1] - az[after][ok][0]) / 360.0 if ok.sum() > 1 else 0.0
+    direction = int(np.sign(turned))
+    # omega from the unwrapped azimuth over the settled stretch, in windows of ~10 samples
+    tt, aa, rr = t[after][ok], np.radians(az[after][ok]), r[after][ok]
+    win = max(5, len(tt) // 8)
+    w_t, w_r, w_om = [], [], []
+    for k in range(0, len(tt) - win + 1, win):
+        sl = slice(k, k + win)
+        w_om.append(abs(np.polyfit(tt[sl], aa[sl], 1)[0]))
+        w_t.append(tt[sl].mean())
+        w_r.append(rr[sl].mean())
+    w_t, w_r, w_om = map(np.array, (w_t, w_r, w_om))
+    good = w_om > 0
+    r_exp = np.polyfit(np.log(w_r[good]), np.log(w_om[good]), 1)[0] if good.sum() >= 3 else nan
+    t_exp = np.polyfit(np.log(w_t[good]), np.log(w_om[good]), 1)[0] if good.sum() >= 3 else nan
+    # measured delta_r: the helicoid's jump at the foot while the river runs; measured Phi0: the far slope
+    delta_r = float(np.nanmedian(ts["helicoid_jump_cm"][after]))
+    last = read_npz(sorted((run_dir / "snapshots").glob("snap_*.npz"))[-1])
+    static, dx = last["static_cm"].astype(float), float(last["dx_cm"])
+    centre = impact_centre(scene, static.shape, dx)
+    R = float(r[-1])
+    slopes = river.slope_by_azimuth(static, dx, centre, 0.3 * R, 0.8 * R)
+    frame = river.river_frame(slopes, float(az[np.isfinite(az)][-1]) % 360.0, direction or 1)
+    bins = len(frame)
+    river_slope = float(np.nanmean(frame[: max(1, bins // 24)].tolist() + frame[-max(1, bins // 24):].tolist()))
+    far_slope = float(np.nanmedian(frame[bins // 2: bins * 5 // 6]))
+    phi0 = math.radians(far_slope)
+    law = 2 * flux / (w_r ** 2 * max(delta_r, 1e-6) * math.tan(phi0))
+    ratio = float(np.median(w_om / law))
+    # the same law with the scene's run-out as delta_r (the paper's reading of delta_r)
+    runout = scene["material"]["runout_cm"]
+    ratio_runout = float(np.median(w_om / (2 * flux / (w_r ** 2 * runout * math.tan(phi0)))))
+    crest = river.crater_crest(static, dx, centre)
+    crest_frame = river.river_frame(crest, float(az[np.isfinite(az)][-1]) % 360.0, direction or 1)
+    theta_c = river.theta_c_deg(crest_frame, threshold_cm=0.5 * float(np.nanmax(crest_frame)))
+    row.update(direction=direction, revolutions=abs(float(turned)), omega_r_exponent=float(r_exp),
+               omega_t_exponent=float(t_exp), omega_law_ratio=ratio, omega_law_ratio_runout=ratio_runout,
+               delta_r_cm=delta_r,
+               river_slope_deg=river_slope, far_slope_deg=far_slope, theta_c_deg=float(theta_c),
+               onset_radius_cm=float(r[onset]))
+    row["_windows"] = {"t": w_t.tolist(), "r": w_r.tolist(), "omega": w_om.tolist(), "law": law.tolist()}
+    row["_profiles"] = {"angle_deg": river.frame_angles_deg(bins).tolist(), "slope_deg": frame.tolist(),
+                        "crest_angle_deg": river.frame_angles_deg(len(crest_frame)).tolist(),
+                        "crest_cm": crest_frame.tolist()}
+    return row
+
+
+def plot(rows: list[dict], out: Path) -> None:
+    """``omega_vs_radius.png`` and ``omega_vs_time.png``: measured windows, fits and the paper's laws."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for key, xlabel, name, slope in (("r", "foot radius r (cm)", "omega_vs_radius.png", -2.0),
+                                     ("t", "time t (s)", "omega_vs_time.png", -2.0 / 3.0)):
+        fig, ax = plt.subplots(figsize=(5, 4))
+        for row in rows:
+            w = row.get("_windows")
+            if not w or not w["omega"]:
+                continue
+            x, om = np.array(w[key]), np.array(w["omega"])
+            line, = ax.loglog(x, om, "o", ms=4, label=f"F={row['flux_cm3_s']:g}, seed {row['seed']}")
+            ax.loglog(x, np.array(w["law"]), "-", color=line.get_color(), lw=0.8, alpha=0.6)
+            ax.loglog(x, om[0] * (x / x[0]) ** slope, ":", color="k", lw=0.8)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("omega (rad/s)")
+        ax.set_title(f"dots: measured; thin: 2F/(r^2 dr tan Phi0); dotted: slope {slope:g}", fontsize=8)
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        fig.savefig(Path(out) / name, dpi=100)
+        plt.close(fig)
+
+
+def table_size_cm(flux_cm3_s: float, duration_s: float) -> float:
+    """A table wide enough for the pile poured at ``flux_cm3_s`` for ``duration_s``, never under 14 cm.
+
+    The foot radius follows the cone's volume, r = 5.05 cm (F t / 100 cm^3)^(1/3) as measured on the
+    river preset; the table leaves 10 % of r and 1 cm of floor beyond the foot.
+
+    >>> table_size_cm(0.5, 200.0), round(table_size_cm(1.0, 400.0), 1)
+    (14.0, 19.6)
+    """
+    radius = 5.05 * (flux_cm3_s * duration_s / 100.0) ** (1.0 / 3.0)
+    return max(14.0, round(2.0 * (1.1 * radius + 1.0), 1))
+
+
+def plot_profiles(rows: list[dict], out: Path, rest_deg: float, stop_deg: float) -> None:
+    """``slope_vs_azimuth.png`` (the paper's Fig. 3) and ``crater.png``, in each river's frame.
+
+    The flank slope (0.3 R to 0.8 R) and the crater's crest height above the centre against
+    the angle behind the river at the end of each run with a river; Phi0 and Phi1 dashed.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    for key, angle_key, ylabel, name in (("slope_deg", "angle_deg", "flank slope (deg)", "slope_vs_azimuth.png"),
+                                         ("crest_cm", "crest_angle_deg", "crest above the centre (cm)", "crater.png")):
+        fig, ax = plt.subplots(figsize=(5.5, 3.6))
+        for row in rows:
+            prof = row.get("_profiles")
+            if prof:
+                ax.plot(prof[angle_key], prof[key], lw=1,
+                        label=f"F={row['flux_cm3_s']:g}, seed {row['seed']}, {row['boundary']}")
+        if key == "slope_deg":
+            for value, text in ((rest_deg, "Phi0"), (stop_deg, "Phi1")):
+                ax.axhline(value, color="k", ls="--", lw=0.8)
+                ax.text(362, value, text, fontsize=7, va="center")
+        ax.set_xlim(0, 360)
+        ax.set_xlabel("angle behind the river (deg)")
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        fig.savefig(Path(out) / name, dpi=100)
+        plt.close(fig)
+
+
+def run_kinematics(out: Path, fluxes=(0.25, 0.5, 1.0), seeds=(1, 2), duration_s: float = 200.0,
+                   workers: int | None = None, progress: bool = True) -> list[dict]:
+    """Run the piles through the sweep runner, measure each, write ``kinematics.csv`` and the plots."""
+    from ca_river.running.sweep import Sweep, run_sweep
+
+    out = Path(out)
+    base = {"rules.preset": "river", "run.duration_s": duration_s, "lattice.size_cm": table_size_cm(max(fluxes), duration_s),
+            "run.snapshot_every_s": 5.0}
+    sweep = Sweep("bcii", base, {"source.flux_cm3_s": list(fluxes), "run.seed": list(seeds)})
+    results = run_sweep(sweep, out / "bcii", workers=workers, resume=(out / "bcii" / "results.csv").exists(),
+                        progress=progress)
+    bci = Sweep("bci", {**base, "boundary.radius_cm": 5.0, "lattice.size_cm": 10.4}, {"run.seed": [seeds[0]]})
+    results += run_sweep(bci, out / "bci", workers=workers, resume=(out / "bci" / "results.csv").exists(),
+                         progress=progress)
+    rows = [measure_run(Path(r["run_dir"])) for r in results if r["status"] == "complete"]
+    write_csv(out / "kinematics.csv", COLUMNS, rows)
+    plot(rows, out)
+    material = load_scene("bcii")[0]["material"]
+    plot_profiles(rows, out, material["rest_angle_deg"], material["stop_angle_deg"])
+    turning = [r for r in rows if r["direction"] != 0]
+    if turning:   # the GIF of the run that turned most after its river settled
+        from ca_river.running.render import render_run
+
+        best = max(turning, key=lambda r: r["revolutions"])
+        gif = render_run(Path(best["run_dir"]))
+        (out / "river.gif").write_bytes(gif.read_bytes())
+    (out / "windows.json").write_text(json.dumps([r.get("_windows") for r in rows]))
+    (out / "profiles.json").write_text(json.dumps([r.get("_profiles") for r in rows]))
+    return rows

@@ -1,0 +1,439 @@
+"""The Taichi height-field engine: the rule terms of :mod:`ca_river.model.terms`
+composed into one step, in the same order as the numpy :mod:`ca_river.model.reference`.
+
+State per cell (all integers, see :mod:`ca_river.model.params` for the units):
+
+- ``static``: static height (quanta);
+- ``mobile``: the rolling layer's thickness (quanta);
+- ``vel_x``, ``vel_y``: the rolling layer's velocity (its directional memory);
+- ``flight`` (only with saltation): steps a landing grain still flies before it can settle.
+
+One step is five passes, each a parallel loop in which a cell writes only itself (gather
+form), so no result depends on the order cells are visited and no atomics touch the
+state (integer atomics only count the outflow, the injected mass and speed-cap hits):
+
+1. exchange: :mod:`~.terms.survey`, then :mod:`~.terms.failure` (static ground above Phi0
+   releases mass), or for a rolling layer :mod:`~.terms.settling` (hysteresis, thin-layer
+   stopping) and :mod:`~.terms.erosion`;
+2. motion: :mod:`~.terms.transport` weights, :mod:`~.terms.gravity`, :mod:`~.terms.friction`,
+   :mod:`~.terms.rounding` of the shares, and the new heading;
+3. gather: :mod:`~.terms.gather`;
+4. source: :mod:`~.terms.source`;
+5. bookkeeping: the step's counters, and which blocks are awake next step
+   (:mod:`~.terms.blocks`; numerics.skip_frozen).
+
+On a small lattice on the CPU the same step runs up to 64 times per launch in serial loops
+(the same bits, without the per-launch and per-pass synchronisation that bounds small
+lattices). Optional terms exist only when the scene turns them on (``ti.static`` flags):
+a field for flight only with saltation, a field of Phi0 only with quenched noise, a wall
+mask only for a closed cylinder, outflow counting only on an open boundary, the block
+masks only with skipping; a term's arithmetic only when its rule key enables it.
+"""
+
+
+import numpy as np
+import taichi as ti
+
+from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
+from ca_river.model.terms.blocks import ti_is_awake, ti_wake_around
+from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
+from ca_river.model.terms.erosion import ti_lifted
+from ca_river.model.terms.failure import ti_fails, ti_released
+from ca_river.model.terms.friction import ti_bounded, ti_brake
+from ca_river.model.terms.gather import ti_gather
+from ca_river.model.terms.gravity import ti_gained_speed
+from ca_river.model.terms.intmath import ti_dilute, ti_isqrt
+from ca_river.model.terms.rounding import ti_fractions, ti_shares
+from ca_river.model.terms.settling import ti_deposit, ti_is_thick, ti_settles
+from ca_river.model.terms.source import ti_pour
+from ca_river.model.terms.survey import ti_survey
+from ca_river.model.terms.transport import ti_heading, ti_weight
+
+_INITIALISED: dict = {}
+#: Steps per launch of the serial kernel (small lattices on the CPU).
+SERIAL_CHUNK = 64
+
+
+def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
+    """Start Taichi once per process on ``arch`` ('cpu', 'vulkan', 'cuda' or 'auto').
+
+    Returns the name of the arch actually in use. Calling it again with the same
+    settings is free; with other settings it restarts the runtime.
+    """
+    import os
+
+    os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    key = (arch, threads)
+    if _INITIALISED.get("key") == key:
+        return _INITIALISED["arch"]
+    archs = {"cpu": ti.cpu, "vulkan": ti.vulkan, "cuda": ti.cuda, "auto": None}
+    kwargs = dict(default_ip=ti.i32, default_fp=ti.f32, fast_math=False, offline_cache=True,
+                  log_level=ti.ERROR, random_seed=0)
+    if threads:
+        kwargs["cpu_max_num_threads"] = int(threads)
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):   # keep Taichi's start-up line out of results
+        if arch == "auto":
+            ti.init(arch=[ti.cuda, ti.vulkan, ti.cpu], **kwargs)
+        else:
+            ti.init(arch=archs[arch], **kwargs)
+    used = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
+    if arch in ("vulkan", "cuda") and used != arch:
+        raise RuntimeError(f"--arch {arch} was asked for but Taichi fell back to {used}")
+    _INITIALISED.update(key=key, arch=used)
+    return used
+
+
+@ti.func
+def _speed(vx, vy):
+    return ti_isqrt(vx * vx + vy * vy)
+
+
+@ti.data_oriented
+class Engine:
+    """A lattice and its step kernel, compiled for one scene's rule flags.
+
+    Parameters
+    ----------
+    params : Params
+        The scene's integer constants (:func:`ca_river.model.params.make_params`).
+
+    Examples
+    --------
+    >>> from ca_river.model.scene import resolve_scene
+    >>> from ca_river.model.params import make_params
+    >>> _ = init_taichi("cpu")
+    >>> eng = Engine(make_params(resolve_scene({"lattice": {"size_cm": 2.0}})))
+    >>> eng.advance(20)
+    >>> eng.mass_balance()["residual"]
+    0
+    """
+
+    def __init__(self, params: Params):
+        self.p = p = params
+        self._flags(p)
+        self._state_fields(p)
+        self._jet_fields(p)
+        self._counter_fields()
+        self.step_count = 0
+        self.seed_key = seed_key(p.seed)
+        # small lattices on the CPU: several steps per launch, serial (same bits, fewer launches)
+        on_cpu = str(ti.lang.impl.current_cfg().arch).split(".")[-1] in ("x64", "arm64")
+        self.serial = on_cpu and p.nx * p.ny <= p.serial_max_cells
+        if self.serial:
+            self.inject_table = ti.field(ti.i64, SERIAL_CHUNK + 1)   # the funnel's cumulative quanta by step
+
+    def _flags(self, p: Params) -> None:
+        """Which optional terms and fields this scene compiles."""
+        self.use_flight = p.saltation
+        self.use_noise = p.quenched_noise
+        self.use_wall = p.wall is not None
+        self.open_edge = p.boundary == "bcii"
+        # hele_shaw: only the far end (x beyond the lattice, between the plates) is open
+        self.open_far_end = p.boundary == "hele_shaw"
+        self.counts_outflow = self.open_edge or self.open_far_end
+        self.use_wall_friction = p.wall_friction_slope > 0
+        self.use_skip = p.skip_frozen
+
+    def _state_fields(self, p: Params) -> None:
+        n = (p.nx, p.ny)
+        self.static = ti.field(ti.i32, n)
+        self.mobile = ti.field(ti.i32, n)
+        self.vel_x = ti.field(ti.i32, n)
+        self.vel_y = ti.field(ti.i32, n)
+        # scratch of one step: exchanged heights, moved velocity, shares sent
+        self.static2 = ti.field(ti.i32, n)
+        self.mobile2 = ti.field(ti.i32, n)
+        self.vel2_x = ti.field(ti.i32, n)
+        self.vel2_y = ti.field(ti.i32, n)
+        self.send = ti.field(ti.i32, n + (8,))
+        self.surf = ti.field(ti.i64, n)      # steepest free-surface (h + m) drop, 16-neighbour stencil
+        if self.use_flight:
+            self.flight = ti.field(ti.i32, n)
+            self.flight2 = ti.field(ti.i32, n)
+        if self.use_noise:
+            self.rest_slope = ti.field(ti.i64, n)
+            self.rest_slope.from_numpy(p.rest_slope_field)
+        if self.use_wall:
+            self.wall = ti.field(ti.i32, n)
+            self.wall.from_numpy(p.wall)
+        if self.use_skip:
+            # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step
+            blocks = (-(-p.nx // BLOCK), -(-p.ny // BLOCK))
+            self.awake = ti.field(ti.i32, blocks)
+            self.awake_next = ti.field(ti.i32, blocks)
+            self.awake.fill(1)
+
+    def _jet_fields(self, p: Params) -> None:
+        n_jet = len(p.jet_cells)
+        self.jet_cell = ti.Vector.field(2, ti.i32, n_jet)
+        self.jet_cell.from_numpy(p.jet_cells)
+        self.jet_weight = ti.field(ti.i64, n_jet)
+        self.jet_weight.from_numpy(p.jet_weights)
+        self.jet_vel = ti.Vector.field(2, ti.i32, n_jet)
+        self.jet_vel.from_numpy(p.jet_vel.astype(np.int32))
+
+    def _counter_fields(self) -> None:
+        # per step (integer atomics, exact), then accumulated once per step
+        self.step_out = ti.field(ti.i64, ())
+        self.step_in = ti.field(ti.i64, ())
+        self.total_out = ti.field(ti.i64, ())
+        self.total_in = ti.field(ti.i64, ())
+        # cell-steps where gravity would have pushed a layer past vmax (the speed cap that sets dt)
+        self.step_cap = ti.field(ti.i64, ())
+        self.total_cap = ti.field(ti.i64, ())
+
+    # ---- small helpers -----------------------------------------------------------
+    @ti.func
+    def _rest(self, i, j):
+        """The cell's tan Phi0 in slope units (scattered with quenched noise)."""
+        value = ti.i64(self.p.rest_slope)
+        if ti.static(self.use_noise):
+            value = self.rest_slope[i, j]
+        return value
+
+    @ti.func
+    def _flying(self, i, j):
+        flying = False
+        if ti.static(self.use_flight):
+            flying = self.flight[i, j] > 0
+        return flying
+
+    @ti.func
+    def _is_slow(self, i, j):
+        vx = ti.i64(self.vel_x[i, j])
+        vy = ti.i64(self.vel_y[i, j])
+        return vx * vx + vy * vy <= ti.i64(self.p.stop_speed) * ti.i64(self.p.stop_speed)
+
+    @ti.func
+    def _join_at_rest(self, i, j, m_old, m_new):
+        """Resting grains join the layer of (i, j): its momentum is shared over m_new."""
+        self.vel_x[i, j] = ti_dilute(self.vel_x[i, j], m_old, m_new)
+        self.vel_y[i, j] = ti_dilute(self.vel_y[i, j], m_old, m_new)
+
+    # ---- the step --------------------------------------------------------------------
+    @ti.kernel
+    def _step(self, step: ti.i32, inject_before: ti.i64, inject_after: ti.i64):
+        self._one_step(step, inject_before, inject_after)
+
+    @ti.kernel
+    def _steps_serial(self, first: ti.i32, count: ti.i32):
+        # several steps in one launch, each pass a serial loop: small lattices are bound by
+        # launches, not arithmetic; the passes give the same bits in any cell order
+        ti.loop_config(serialize=True)
+        for s in range(count):
+            self._one_step(first + s, self.inject_table[s], self.inject_table[s + 1])
+
+    @ti.func
+    def _one_step(self, step, inject_before, inject_after):
+        for i, j in ti.ndrange(self.p.nx, self.p.ny):
+            self._exchange(i, j)                         # 1
+        for i, j in ti.ndrange(self.p.nx, self.p.ny):
+            if ti_is_awake(self, i, j):                  # a sleeping cell's shares and velocity are already zero
+                self._motion(step, i, j)                 # 2
+        for i, j in ti.ndrange(self.p.nx, self.p.ny):
+            if not ti_is_wall(self, i, j) and ti_is_awake(self, i, j):
+                self._gather(i, j)                       # 3
+        for k in range(self.jet_weight.shape[0]):
+            self._source(k, inject_before, inject_after)  # 4
+        self._bookkeeping()                              # 5
+
+    @ti.func
+    def _exchange(self, i, j):
+        """Pass 1: failure of static ground, or settling and erosion of a rolling layer."""
+        hc = self.static[i, j]
+        mc = self.mobile[i, j]
+        h_new = hc
+        m_new = mc
+        surface = ti.i64(0)
+        if not ti_is_wall(self, i, j) and ti_is_awake(self, i, j):
+            rest = self._rest(i, j)
+            steepest, surface, capacity, release, room = ti_survey(self, i, j, rest)
+            if ti_fails(steepest, rest):
+                x = ti.cast(ti_released(release, hc), ti.i32)
+                h_new = hc - x
+                m_new = mc + x
+                if mc > 0:  # released grains start at rest
+                    self._join_at_rest(i, j, mc, m_new)
+            elif mc > 0:
+                slow = self._is_slow(i, j)
+                thick = ti_is_thick(self.p, mc)
+                if slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick):
+                    dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
+                    h_new = hc + dep
+                    m_new = mc - dep
+                if ti.static(self.p.erosion_q16 > 0):
+                    ero = ti.cast(ti_lifted(self.p, hc, mc, steepest, room, slow, thick), ti.i32)
+                    if ero > 0:
+                        h_new = hc - ero
+                        m_new = mc + ero
+                        self._join_at_rest(i, j, mc, m_new)
+        self.static2[i, j] = h_new
+        self.mobile2[i, j] = m_new
+        self.surf[i, j] = surface   # the exchange keeps h + m, so pass 2 sees the same surface
+
+    @ti.func
+    def _motion(self, step, i, j):
+        """Pass 2: the layer's new speed and heading, and the shares it sends its 8 neighbours."""
+        m = self.mobile2[i, j]
+        vx_out = 0
+        vy_out = 0
+        for k in ti.static(range(8)):
+            self.send[i, j, k] = 0
+        if m > 0 and not ti_is_wall(self, i, j):
+            vx = ti.i64(self.vel_x[i, j])
+            vy = ti.i64(self.vel_y[i, j])
+            weight, dropq, total = self._weights(i, j, m, vx, vy)
+            if total > 0:
+                surface = self.surf[i, j]
+                rest = self._rest(i, j)
+                speed = ti_gained_speed(self.p, vx, vy, _speed(vx, vy), surface, dropq)
+                if not self._flying(i, j):
+                    speed -= ti_brake(self, m, rest)
+                speed, capped = ti_bounded(self.p, speed, surface, rest)
+                if capped:
+                    self.step_cap[None] += 1   # the speed cap (the time-step limit) binds here
+                frac = ti_fractions(weight, total)
+                self._send(i, j, ti_shares(self, step, i, j, ti.i64(m) * speed, frac))
+                vx_out, vy_out = ti_heading(frac, speed)
+            if ti.static(self.use_flight):
+                self.flight2[i, j] = ti.max(self.flight[i, j] - 1, 0)
+        self.vel2_x[i, j] = vx_out
+        self.vel2_y[i, j] = vy_out
+
+    @ti.func
+    def _weights(self, i, j, m, vx, vy):
+        """Transport weights, free-surface drops (quanta) and their total over the 8 neighbours."""
+        hc = ti.i64(self.static2[i, j] + m)
+        weight = ti.Vector([ti.i64(0)] * 8)
+        dropq = ti.Vector([ti.i64(0)] * 8)   # 0 towards a wall
+        total = ti.i64(0)
+        for k in ti.static(range(8)):
+            ni, nj = i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])
+            if not ti_is_wall(self, ni, nj):
+                hn = ti.i64(0)
+                if ti_inside(self, ni, nj):
+                    hn = ti.i64(self.static2[ni, nj] + self.mobile2[ni, nj])
+                dropq[k] = hc - hn
+                weight[k] = ti_weight(self.p, dropq[k], vx, vy, k)
+                total += weight[k]
+        return weight, dropq, total
+
+    @ti.func
+    def _send(self, i, j, share):
+        lost = 0
+        for k in ti.static(range(8)):
+            self.send[i, j, k] = share[k]
+            if ti.static(self.counts_outflow):
+                # walls get no share, so what leaves the lattice leaves by an open edge
+                if not ti_inside(self, i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])):
+                    lost += share[k]
+        if ti.static(self.counts_outflow):
+            if lost > 0:
+                self.step_out[None] += ti.i64(lost)
+
+    @ti.func
+    def _gather(self, i, j):
+        """Pass 3: collect the shares sent here, with their momentum and flight."""
+        mass, vx, vy, fly = ti_gather(self, i, j)
+        if ti.static(self.use_skip):
+            if mass > 0 or self.mobile2[i, j] > 0 or self.static2[i, j] != self.static[i, j]:
+                ti_wake_around(self, i, j)
+        self.static[i, j] = self.static2[i, j]
+        self.mobile[i, j] = ti.cast(mass, ti.i32)
+        self.vel_x[i, j] = vx
+        self.vel_y[i, j] = vy
+        if ti.static(self.use_flight):
+            self.flight[i, j] = fly
+
+    @ti.func
+    def _source(self, k, inject_before, inject_after):
+        """Pass 4: the funnel's quanta of this step on jet cell k."""
+        add = ti_pour(self, k, inject_before, inject_after)
+        if add > 0:
+            self.step_in[None] += add
+            if ti.static(self.use_skip):
+                c = self.jet_cell[k]
+                ti_wake_around(self, c[0], c[1])
+
+    @ti.func
+    def _bookkeeping(self):
+        """Pass 5: exact counters, once per step; next step's awake blocks."""
+        if ti.static(self.use_skip):
+            for bi, bj in ti.ndrange(self.awake.shape[0], self.awake.shape[1]):
+                self.awake[bi, bj] = self.awake_next[bi, bj]
+                self.awake_next[bi, bj] = 0
+        for _ in range(1):
+            self.total_out[None] += self.step_out[None]
+            self.total_in[None] += self.step_in[None]
+            self.step_out[None] = 0
+            self.step_in[None] = 0
+            self.total_cap[None] += self.step_cap[None]
+            self.step_cap[None] = 0
+
+    # ---- host side -------------------------------------------------------------
+    def advance(self, steps: int) -> None:
+        """Run ``steps`` steps: one kernel launch each, or on a small lattice on the CPU
+        (``self.serial``) up to :data:`SERIAL_CHUNK` steps per launch in serial loops."""
+        p = self.p
+        steps = int(steps)
+        if self.serial:
+            while steps > 0:
+                n = min(steps, SERIAL_CHUNK)
+                s = self.step_count
+                self.inject_table.from_numpy(np.array([p.injected_by_step(s + k) for k in range(SERIAL_CHUNK + 1)],
+                                                      dtype=np.int64))
+                self._steps_serial(s, n)
+                self.step_count = s + n
+                steps -= n
+            return
+        for _ in range(steps):
+            s = self.step_count
+            self._step(s, p.injected_by_step(s), p.injected_by_step(s + 1))
+            self.step_count = s + 1
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The lattice state as numpy arrays (integer units)."""
+        out = {"static": self.static.to_numpy(), "mobile": self.mobile.to_numpy(),
+               "vel_x": self.vel_x.to_numpy(), "vel_y": self.vel_y.to_numpy()}
+        if self.use_flight:
+            out["flight"] = self.flight.to_numpy()
+        return out
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        """Set the lattice state from arrays shaped like :meth:`state`'s (every block wakes)."""
+        if self.use_skip:
+            self.awake.fill(1)
+            self.awake_next.fill(0)
+        self.static.from_numpy(state["static"].astype(np.int32))
+        self.mobile.from_numpy(state["mobile"].astype(np.int32))
+        self.vel_x.from_numpy(state.get("vel_x", np.zeros_like(state["static"])).astype(np.int32))
+        self.vel_y.from_numpy(state.get("vel_y", np.zeros_like(state["static"])).astype(np.int32))
+        if self.use_flight:
+            self.flight.from_numpy(state.get("flight", np.zeros_like(state["static"])).astype(np.int32))
+
+    def counters(self) -> tuple[int, int]:
+        """(injected, outflow) quanta since the start."""
+        return int(self.total_in[None]), int(self.total_out[None])
+
+    def set_counters(self, injected: int, outflow: int) -> None:
+        self.total_in[None] = injected
+        self.total_out[None] = outflow
+
+    def speed_cap_hits(self) -> int:
+        """Cell-steps since the start where the speed cap ``vmax`` bound (a layer would have moved
+        more than ``numerics.courant`` cells in one step); a diagnostic only, the rules ignore it."""
+        return int(self.total_cap[None])
+
+    def set_speed_cap_hits(self, hits: int) -> None:
+        self.total_cap[None] = hits
+
+    def mass_balance(self) -> dict[str, int]:
+        """Exact mass bookkeeping in quanta: injected = on lattice + outflow + residual."""
+        st = self.state()
+        on = int(st["static"].sum(dtype=np.int64) + st["mobile"].sum(dtype=np.int64))
+        injected, outflow = self.counters()
+        return {"injected": injected, "on_lattice": on, "outflow": outflow,
+                "residual": injected - on - outflow}

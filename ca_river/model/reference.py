@@ -1,0 +1,255 @@
+"""A plain-numpy reference of one engine step, bit-identical to the Taichi kernel.
+
+It is for checking the kernels cell by cell (load the same state into both, step
+both, compare every field with :func:`numpy.array_equal`) and it is the speed
+baseline for benchmarks: the same rules, vectorised over the lattice with numpy,
+without Taichi.
+
+:class:`ReferenceStepper` composes the numpy twins of the terms in
+:mod:`ca_river.model.terms` in the order :class:`ca_river.model.engine.Engine` composes
+their ``ti.func`` s: 1 exchange (survey, failure, settling, erosion), 2 motion
+(transport, gravity, friction, rounding, heading), 3 gather, 4 source, 5 bookkeeping.
+Every quantity is an integer (``np.int64`` arrays hold the kernel's i32 fields and i64
+intermediates; ``np.uint32`` the counter hash). Each optional term honours the scene's
+flag as the kernel's ``ti.static`` branch does. Frozen-block skipping is the one kernel
+device it leaves out: it visits every cell (the kernel's skipping changes no bit).
+
+Examples
+--------
+>>> from ca_river.model.scene import resolve_scene
+>>> from ca_river.model.params import make_params
+>>> ref = ReferenceStepper(make_params(resolve_scene({"lattice": {"size_cm": 2.0}})))
+>>> ref.advance(20)
+>>> ref.step_count, ref.counters()[0] > 0
+(20, True)
+>>> ref.mass_balance()["residual"]
+0
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ca_river.model.params import NEIGH8, Params, seed_key
+from ca_river.model.terms import erosion, failure, friction, gather, gravity, rounding, settling, source, transport
+from ca_river.model.terms.boundaries import Masks, pad
+from ca_river.model.terms.intmath import dilute, isqrt
+from ca_river.model.terms.survey import survey
+
+_I32 = np.iinfo(np.int32)
+
+__all__ = ["ReferenceStepper", "isqrt"]
+
+
+class ReferenceStepper:
+    """The lattice and one step of the rules in numpy, bit for bit the engine's.
+
+    Parameters
+    ----------
+    params : Params
+        The scene's integer constants (:func:`ca_river.model.params.make_params`).
+
+    Attributes
+    ----------
+    step_count : int
+        Steps taken by :meth:`advance`; the next step's index (as ``Engine.step_count``).
+    scratch : dict of str to numpy.ndarray
+        The last step's intermediates, named as the engine's scratch fields
+        (``static2``, ``mobile2``, ``surf``, ``vel2_x``, ``vel2_y``, ``send`` and, with
+        saltation, ``flight2``, which the engine leaves stale where no mass moves), to
+        find the pass where a kernel departs from the rules.
+
+    Examples
+    --------
+    >>> from ca_river.model.scene import resolve_scene
+    >>> from ca_river.model.params import make_params
+    >>> p = make_params(resolve_scene({"lattice": {"size_cm": 1.2}, "boundary": {"kind": "box"}}))
+    >>> ref = ReferenceStepper(p)
+    >>> ref.advance(50)
+    >>> injected, outflow = ref.counters()
+    >>> outflow, 0 <= p.injected_by_step(50) - injected < len(p.jet_cells)
+    (0, True)
+    """
+
+    def __init__(self, params: Params):
+        self.p = p = params
+        self.shape = shape = (p.nx, p.ny)
+        self.use_flight = bool(p.saltation)
+        self.counts_outflow = p.boundary in ("bcii", "hele_shaw")
+        self.key = seed_key(p.seed)
+        self.masks = Masks(p)
+        self.active = ~self.masks.own_wall
+        if p.quenched_noise:
+            self.rest = np.asarray(p.rest_slope_field, dtype=np.int64)
+        else:
+            self.rest = np.full(shape, int(p.rest_slope), dtype=np.int64)
+        self.cells = np.arange(p.nx * p.ny, dtype=np.int64).reshape(shape).astype(np.uint32)
+        if p.mirror:   # each cell draws what its mirror image draws in the unreflected run
+            self.cells = self.cells[::-1, :].copy()
+        zero = np.zeros(shape, dtype=np.int64)
+        self.static, self.mobile, self.vel_x, self.vel_y = zero.copy(), zero.copy(), zero.copy(), zero.copy()
+        self.flight = zero.copy() if self.use_flight else None
+        self.total_in = 0
+        self.total_out = 0
+        self.total_cap = 0          # cell-steps where the speed cap vmax bound (a diagnostic)
+        self.step_count = 0
+        self.scratch: dict[str, np.ndarray] = {}
+
+    # ---- state -------------------------------------------------------------------
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        """Set the lattice state from arrays shaped like :meth:`state`'s (as ``Engine.load_state``).
+
+        Parameters
+        ----------
+        state : dict of str to numpy.ndarray
+            ``static`` and ``mobile``, optionally ``vel_x``, ``vel_y`` and ``flight``
+            (missing ones are zero).
+        """
+        zeros = np.zeros(self.shape, dtype=np.int64)
+        self.static = np.array(state["static"], dtype=np.int64)
+        self.mobile = np.array(state["mobile"], dtype=np.int64)
+        self.vel_x = np.array(state.get("vel_x", zeros), dtype=np.int64)
+        self.vel_y = np.array(state.get("vel_y", zeros), dtype=np.int64)
+        if self.use_flight:
+            self.flight = np.array(state.get("flight", zeros), dtype=np.int64)
+        for name in self._fields():
+            if getattr(self, name).shape != self.shape:
+                raise ValueError(f"state[{name!r}] has shape {getattr(self, name).shape}, not {self.shape}")
+
+    def _fields(self) -> list[str]:
+        return ["static", "mobile", "vel_x", "vel_y"] + (["flight"] if self.use_flight else [])
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The lattice state as ``np.int32`` arrays, the same keys as ``Engine.state()``."""
+        return {name: getattr(self, name).astype(np.int32) for name in self._fields()}
+
+    def counters(self) -> tuple[int, int]:
+        """(injected, outflow) quanta since the start."""
+        return int(self.total_in), int(self.total_out)
+
+    def set_counters(self, injected: int, outflow: int) -> None:
+        """Set the (injected, outflow) counters, e.g. to those of an engine being checked."""
+        self.total_in = int(injected)
+        self.total_out = int(outflow)
+
+    def speed_cap_hits(self) -> int:
+        """Cell-steps where gravity would have pushed a layer past ``vmax`` (as the engine counts them)."""
+        return int(self.total_cap)
+
+    def set_speed_cap_hits(self, hits: int) -> None:
+        self.total_cap = int(hits)
+
+    def mass_balance(self) -> dict[str, int]:
+        """Exact mass bookkeeping in quanta: injected = on lattice + outflow + residual."""
+        on = int(self.static.sum() + self.mobile.sum())
+        injected, outflow = self.counters()
+        return {"injected": injected, "on_lattice": on, "outflow": outflow,
+                "residual": injected - on - outflow}
+
+    # ---- stepping ------------------------------------------------------------------
+    def advance(self, steps: int) -> None:
+        """Run ``steps`` steps, as ``Engine.advance``: step ``step_count``, then count it."""
+        for _ in range(int(steps)):
+            self.step(self.step_count)
+            self.step_count += 1
+
+    def step(self, step_index: int) -> None:
+        """One step, exactly ``Engine._step(step_index, injected_by_step(step_index), injected_by_step(step_index + 1))``.
+
+        It does not change :attr:`step_count` (:meth:`advance` does).
+
+        Raises
+        ------
+        OverflowError
+            If a field, or the step's injected or outflow count, leaves the i32 range the
+            engine keeps it in (the engine would wrap it); the state is then left as it was.
+        """
+        vel_x, vel_y = self.vel_x.copy(), self.vel_y.copy()
+        h2, m2, surface = self._exchange(vel_x, vel_y)                          # 1
+        shares, vel2_x, vel2_y, flight2, step_out = self._motion(step_index, h2, m2, surface, vel_x, vel_y)  # 2
+        mass, vx_new, vy_new, fly_new = gather.gather(self.masks, m2, shares, vel2_x, vel2_y, flight2)      # 3
+        active = self.active        # wall cells keep everything they had
+        new = {"static": np.where(active, h2, self.static), "mobile": np.where(active, mass, self.mobile),
+               "vel_x": np.where(active, vx_new, vel_x), "vel_y": np.where(active, vy_new, vel_y)}
+        if self.use_flight:
+            new["flight"] = np.where(active, fly_new, self.flight)
+        step_in = source.pour(self.p, self.p.injected_by_step(step_index), self.p.injected_by_step(step_index + 1),
+                              new["mobile"], new["vel_x"], new["vel_y"], new.get("flight"))      # 4
+        self.scratch = {"static2": h2, "mobile2": m2, "surf": surface, "vel2_x": vel2_x, "vel2_y": vel2_y,
+                        "send": np.stack(shares, axis=-1)}
+        if self.use_flight:
+            self.scratch["flight2"] = flight2
+        self._commit(step_index, new, step_in, step_out)                       # 5
+
+    def _exchange(self, vel_x, vel_y):
+        """Pass 1 (updates ``vel_x``, ``vel_y`` in place where grains join at rest)."""
+        p, h, m, rest, active = self.p, self.static, self.mobile, self.rest, self.active
+        steepest, surface, capacity, release, room = survey(self.masks, p, h, m, rest)
+        surface = np.where(active, surface, 0)
+        failing = active & failure.fails(steepest, rest)
+        x = failure.released(release, h)
+        h2, m2 = np.where(failing, h - x, h), np.where(failing, m + x, m)
+        joined = failing & (m > 0)
+        layer = active & ~failing & (m > 0)
+        slow = self.vel_x * self.vel_x + self.vel_y * self.vel_y <= p.stop_speed * p.stop_speed
+        landed = (self.flight <= 0) if self.use_flight else True
+        thick = settling.is_thick(p, m)
+        stop = layer & slow & landed & settling.settles(p, m, surface, steepest, rest, thick)
+        dep = settling.deposit(m, capacity)
+        h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
+        if p.erosion_q16 > 0:
+            ero = np.where(layer, erosion.lifted(p, h, m, steepest, room, slow, thick), 0)
+            lifts = ero > 0
+            h2, m2 = np.where(lifts, h - ero, h2), np.where(lifts, m + ero, m2)
+            joined |= lifts
+        m_safe = np.where(joined, m2, 1)
+        vel_x[...] = np.where(joined, dilute(vel_x, m, m_safe), vel_x)
+        vel_y[...] = np.where(joined, dilute(vel_y, m, m_safe), vel_y)
+        return h2, m2, surface
+
+    def _motion(self, step_index, h2, m2, surface, vx, vy):
+        """Pass 2: (shares, vel2_x, vel2_y, flight2, outflow of the step)."""
+        p, rest = self.p, self.rest
+        moving = (m2 > 0) & self.active
+        weights, dropq, total = self._weights(h2 + m2, vx, vy)
+        go = moving & (total > 0)
+        speed = gravity.gained_speed(p, vx, vy, isqrt(vx * vx + vy * vy), surface, dropq)
+        flying = (self.flight > 0) if self.use_flight else np.zeros(self.shape, dtype=bool)
+        speed = np.where(flying, speed, speed - friction.brake(p, m2, rest, go))
+        speed, capped = friction.bounded(p, speed, surface, rest)
+        self.total_cap += int((go & capped).sum())
+        fracs = rounding.fractions(weights, np.where(go, total, 1))
+        shares = rounding.shares(p, self.key, step_index, self.cells, m2 * speed, fracs, go)
+        step_out = 0
+        if self.counts_outflow:
+            lost = sum(np.where(self.masks.nb(self.masks.outside, di, dj), s, 0) for (di, dj), s in zip(NEIGH8, shares))
+            step_out = int(lost[lost > 0].sum())
+        vel2_x, vel2_y = transport.heading(fracs, speed, go)
+        # the kernel writes flight2 only where mass moves; elsewhere it is never read
+        flight2 = np.where(moving, np.maximum(self.flight - 1, 0), 0) if self.use_flight else None
+        return shares, vel2_x, vel2_y, flight2, step_out
+
+    def _weights(self, hc, vx, vy):
+        """Transport weights, free-surface drops (0 towards a wall) and their total."""
+        sp = pad(hc)
+        weights, dropq = [], []
+        total = np.zeros(self.shape, dtype=np.int64)
+        for k, (di, dj) in enumerate(NEIGH8):
+            ok = self.masks.open_to(di, dj)
+            drop = np.where(ok, hc - self.masks.nb(sp, di, dj), 0)
+            w = np.where(ok, transport.weight(self.p, drop, vx, vy, k), 0)
+            dropq.append(drop)
+            weights.append(w)
+            total += w
+        return weights, dropq, total
+
+    def _commit(self, step_index, new, step_in, step_out):
+        """Pass 5: range checks (the engine keeps i32 fields), then the new state and counters."""
+        for name, a in list(new.items()) + [("the step's injected quanta", np.array([step_in])),
+                                            ("the step's outflow", np.array([step_out]))]:
+            if a.size and (a.min() < _I32.min or a.max() > _I32.max):
+                raise OverflowError(f"step {step_index}: {name} leaves the i32 range the engine keeps it in")
+        for name, a in new.items():
+            setattr(self, name, a)
+        self.total_out += step_out
+        self.total_in += step_in

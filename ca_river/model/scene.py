@@ -1,0 +1,389 @@
+"""Scenes: TOML files in the paper's units, with every key typed, ranged and defaulted.
+
+A scene is a two-level TOML document (``[section]`` then ``key = value``). Every
+key below has a default, a unit and a one-line meaning; :func:`resolve_scene`
+fills the defaults in, applies the rule preset and any ``--set`` overrides, and
+refuses anything it does not know with one sentence naming the key.
+
+Examples
+--------
+>>> scene = resolve_scene({"source": {"flux_cm3_s": 0.2}})
+>>> scene["source"]["flux_cm3_s"], scene["material"]["rest_angle_deg"]
+(0.2, 36.5)
+>>> resolve_scene({"source": {"flux_cm3_s": -1}})
+Traceback (most recent call last):
+...
+ca_river.errors.SceneError: source.flux_cm3_s = -1 is out of range: it must be at least 0 and at most 100 (cm^3/s).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ca_river.errors import SceneError
+from ca_river import data
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scene key: its default, type, unit, meaning and accepted range."""
+
+    default: Any
+    kind: type
+    unit: str
+    meaning: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] | None = None
+    lo_open: bool = False
+
+
+INF = math.inf
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "run": {
+        "duration_s": Key(60.0, float, "s", "simulated time to run", 0.0, 1e7, lo_open=True),
+        "seed": Key(1, int, "-", "seed of every random number of the run", 0, 2**31 - 1),
+        "mirror": Key(False, bool, "-", "reflect the run's random fields (the scatter of Phi0 and every step's rounding draws) about the midline x = 0: a scene symmetric about that line then runs as the exact mirror image (x -> -x) of the unreflected run, its river turning the other way"),
+        "sample_every_s": Key(0.5, float, "s", "interval between rows of timeseries.csv", 0.0, 1e6, lo_open=True),
+        "snapshot_every_s": Key(5.0, float, "s", "interval between snapshots (and GIF frames)", 0.0, 1e7, lo_open=True),
+        "checkpoint_every_s": Key(30.0, float, "s", "simulated time between checkpoints (the state to resume from)", 0.0, 1e7, lo_open=True),
+    },
+    "lattice": {
+        "dx_cm": Key(0.1, float, "cm", "cell size (a numerical setting, not physics)", 0.005, 5.0),
+        "size_cm": Key(12.0, float, "cm", "side of the square lattice: the table or the cell", 0.0, 1e4, lo_open=True),
+    },
+    "source": {
+        "flux_cm3_s": Key(0.5, float, "cm^3/s", "volume flux F poured by the funnel", 0.0, 100.0),
+        "drop_height_cm": Key(2.0, float, "cm", "funnel exit above the pile tip; sets the impact speed", 0.0, 100.0),
+        "jet_radius_cm": Key(0.15, float, "cm", "radius of the falling jet where it hits the pile", 0.0, 100.0),
+        "x_cm": Key(0.0, float, "cm", "impact point, x from the lattice centre", -1e4, 1e4),
+        "y_cm": Key(0.0, float, "cm", "impact point, y from the lattice centre", -1e4, 1e4),
+        "pour_s": Key(INF, float, "s", "the funnel pours until this time (inf: the whole run)", 0.0, INF),
+    },
+    "material": {
+        "rest_angle_deg": Key(36.5, float, "deg", "rest angle Phi0: static ground fails above it", 1.0, 80.0),
+        "stop_angle_deg": Key(33.0, float, "deg", "stop angle Phi1: moving grains stop below it", 1.0, 80.0),
+        "runout_cm": Key(0.4, float, "cm", "run-out delta_r of flowing grains on the flat floor", 0.0, 100.0, lo_open=True),
+        "saltation_cm": Key(0.6, float, "cm", "distance a grain saltates from the impact point before it can settle", 0.0, 1e4),
+        "restitution": Key(0.35, float, "-", "share of the impact speed a grain keeps when it bounces", 0.0, 1.0),
+        "h_stop_cm": Key(0.04, float, "cm", "thin-layer scale c of h_stop(s) = c (tan Phi0 - s)/(s - tan Phi1) (about two grains): a slow layer thinner than h_stop(slope) stops", 0.0, 10.0),
+        "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain)", 0.0, 1e3),
+    },
+    "boundary": {
+        "kind": Key("bcii", str, "-", "bcii: open table; bci: closed cylinder; box: closed square; hele_shaw: a quasi-2D cell (a flat base lattice.size_cm long, a vertical side wall at x = 0, two glass plates boundary.gap_cm apart, the far end open)", choices=("bcii", "bci", "box", "hele_shaw")),
+        "radius_cm": Key(5.0, float, "cm", "cylinder radius (bci only)", 0.0, 1e4, lo_open=True),
+        "gap_cm": Key(0.4, float, "cm", "distance w between the glass plates (hele_shaw only); the lattice resolves it with gap_cm / dx_cm cells", 0.0, 100.0, lo_open=True),
+        "pour_at_cm": Key(0.5, float, "cm", "distance of the pour line (across the whole gap) from the side wall (hele_shaw only)", 0.0, 1e4),
+        "wall_friction": Key(0.0, float, "-", "side-wall friction mu_w of the glass plates (hele_shaw only): the rolling layer's friction gains mu_w * m / w (Taberlet et al. 2003); 0: off, nothing compiled", 0.0, 10.0),
+    },
+    "rules": {
+        "preset": Key("none", str, "-", "rule preset: an ablation of the model, a file in rules/ by name (none: the model itself)"),
+        "random": Key(True, bool, "-", "stochastic rounding of moved mass (off: exact floor, for symmetry tests)"),
+        "directional": Key(True, bool, "-", "moving mass keeps its velocity (off: it turns to the steepest descent each step)"),
+        "thin_layer": Key(True, bool, "-", "slow layers thinner than h_stop(slope) stop between Phi1 and Phi0"),
+        "thin_friction": Key(True, bool, "-", "friction of the rolling layer rises from tan(Phi1) towards tan(Phi0) as it thins (mu(h), the inverse of h_stop)"),
+        "rest_static": Key(True, bool, "-", "a rolling layer that has come to rest settles on any slope up to Phi0 (static friction), not only below Phi1"),
+        "saltation": Key(True, bool, "-", "landing grains fly material.saltation_cm before they can settle"),
+        "vector_gravity": Key(True, bool, "-", "gravity acts on the layer's velocity as a vector (the 3x3 gradient of h + m): a layer rolling uphill slows down, so a crater's wall can hold moving grains (off: the speed grows with the steepest drop whatever the direction of motion)"),
+        "flow_exponent": Key(2, int, "-", "the transport weights are (slope + inertia term)^p: p = 2 concentrates the flow on the steepest path (flow concentration), p = 1 is multiple-flow-direction", 1, 2),
+        "erosion": Key(0.1, float, "1/step", "BCRE exchange for moving layers: a layer faster than stop_speed on a bed steeper than Phi1 lifts erosion * m * (tan s - tan Phi1) / tan Phi1 of its bed per step (at most the excess over Phi1), so a river digs its bed towards Phi1; 0: off", 0.0, 1.0),
+        "thick_cm": Key(0.02, float, "cm", "frozen-side protection: a slow layer thicker than this settles only where its free surface is below Phi1 (rest_static and thin_layer stopping up to Phi0 apply to thinner layers only), and with rules.erosion only layers thicker than this erode; 0: off", 0.0, 10.0),
+        "inertia": Key(2.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1)", 0.0, 100.0),
+        "quenched_noise_deg": Key(0.5, float, "deg", "half-width of the cell-to-cell scatter of Phi0", 0.0, 5.0),
+        "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),
+    },
+    "observe": {
+        "river": Key(True, bool, "-", "write the river's azimuth, omega, share and the foot's helicoid step to timeseries.csv (piles only: a hele_shaw cell writes its foot, flow reach and stop-up fronts instead)"),
+        "river_window_s": Key(20.0, float, "s", "trailing window of the least-squares fit that gives omega_rad_s", 0.0, 1e7, lo_open=True),
+        "line_height_cm": Key(0.5, float, "cm", "hele_shaw: height above the base of the line along which the heap's foot and the spatio-temporal diagram are read (the paper: 0.5 cm)", 0.0, 1e3, lo_open=True),
+        "ladder_window_s": Key(5.0, float, "s", "hele_shaw: window over which the share of samples in which the foot does not advance is taken (the x_ci criterion)", 0.0, 1e6, lo_open=True),
+    },
+    "numerics": {
+        "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
+        "skip_frozen": Key(True, bool, "-", "skip 16x16 blocks where nothing moved (the result is the same bit for bit)"),
+        "serial_max_cells": Key(4096, int, "cells", "on the CPU, lattices of at most this many cells run 64 steps per launch in serial loops (on 2 cores 10x faster at 16^2, 1.4x at 64^2: ca-river bench; the same bits either way); 0: never", 0, 2**31 - 1),
+        "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell", 8, 65536),
+    },
+}
+
+#: Cells above this count are refused before any memory is touched.
+MAX_CELLS = 16384 * 16384
+#: Bytes per cell for the memory check: the engine's fields (about 90) plus the host's
+#: copies while sampling and writing snapshots (about 60).
+BYTES_PER_CELL = 160
+
+
+def describe_keys() -> list[tuple[str, Any, str, str]]:
+    """Every scene key as ``(dotted_name, default, unit, meaning)``.
+
+    Examples
+    --------
+    >>> rows = {name: (default, unit) for name, default, unit, _ in describe_keys()}
+    >>> rows["source.flux_cm3_s"]
+    (0.5, 'cm^3/s')
+    """
+    return [(f"{s}.{k}", key.default, key.unit, key.meaning) for s, keys in SCHEMA.items() for k, key in keys.items()]
+
+
+def _range_text(key: Key) -> str:
+    parts = []
+    if key.lo is not None:
+        parts.append(f"{'above' if key.lo_open else 'at least'} {key.lo:g}")
+    if key.hi is not None and key.hi != INF:
+        parts.append(f"at most {key.hi:g}")
+    return " and ".join(parts)
+
+
+def check_value(name: str, value: Any) -> Any:
+    """Check one value against its key; return it in the key's own type.
+
+    Raises :class:`SceneError` with one sentence when the key is unknown or the
+    value has the wrong type or lies outside the key's range.
+    """
+    section, _, key_name = name.partition(".")
+    if section not in SCHEMA:
+        raise SceneError(f"unknown scene section {section!r} (in {name!r}); known sections: {', '.join(SCHEMA)}.")
+    if key_name not in SCHEMA[section]:
+        raise SceneError(f"unknown scene key {name!r}; keys of [{section}]: {', '.join(SCHEMA[section])}.")
+    key = SCHEMA[section][key_name]
+    unit = f" ({key.unit})" if key.unit != "-" else ""
+    if key.kind is bool:
+        if not isinstance(value, bool):
+            raise SceneError(f"{name} must be true or false, not {value!r}.")
+        return value
+    if key.kind is str:
+        if not isinstance(value, str):
+            raise SceneError(f"{name} must be a string, not {value!r}.")
+        if key.choices and value not in key.choices:
+            raise SceneError(f"{name} = {value!r} is not one of {', '.join(key.choices)}.")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SceneError(f"{name} must be a number{unit}, not {value!r}.")
+    if key.kind is int:
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise SceneError(f"{name} must be a whole number, not {value!r}.")
+            value = int(value)
+    else:
+        value = float(value)
+        if math.isnan(value) or (math.isinf(value) and key.hi != INF):
+            raise SceneError(f"{name} = {value!r} is not a finite number{unit}.")
+    too_low = key.lo is not None and (value <= key.lo if key.lo_open else value < key.lo)
+    too_high = key.hi is not None and value > key.hi
+    if too_low or too_high:
+        shown = value if isinstance(value, int) else f"{value:g}"
+        raise SceneError(f"{name} = {shown} is out of range: it must be {_range_text(key)}{unit}.")
+    return value
+
+
+def _flatten(doc: dict, where: str) -> dict[str, Any]:
+    flat = {}
+    for section, body in doc.items():
+        if section not in SCHEMA:
+            raise SceneError(f"unknown scene section {section!r} in {where}; known sections: {', '.join(SCHEMA)}.")
+        if not isinstance(body, dict):
+            raise SceneError(f"{section!r} in {where} must be a [{section}] table of keys, not a single value.")
+        for key_name, value in body.items():
+            flat[f"{section}.{key_name}"] = value
+    return flat
+
+
+def parse_set(text: str) -> tuple[str, Any]:
+    """Parse one ``--set KEY=VALUE``; the value is read as TOML, else as a bare string.
+
+    Examples
+    --------
+    >>> parse_set("source.flux_cm3_s=0.25")
+    ('source.flux_cm3_s', 0.25)
+    >>> parse_set("boundary.kind=bci")
+    ('boundary.kind', 'bci')
+    """
+    name, sep, raw = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise SceneError(f"--set needs KEY=VALUE, got {text!r}.")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except (tomllib.TOMLDecodeError, RecursionError):
+        value = raw
+    return name, value
+
+
+def read_toml(path: Path, what: str = "scene") -> dict:
+    """Read a TOML file; refuse a missing or malformed one in one sentence."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"{what} file {path} does not exist.") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"{what} file {path} cannot be read: {exc}.") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{what} file {path} is not valid TOML: {exc}.") from None
+    except RecursionError:
+        raise SceneError(f"{what} file {path} is nested too deeply to be a scene.") from None
+
+
+def resolve_scene(doc: dict | None = None, sets: list[tuple[str, Any]] | None = None,
+                  where: str = "the scene") -> dict[str, dict[str, Any]]:
+    """Fill every default in, apply the rule preset, the scene and the overrides; validate.
+
+    Order of precedence, lowest first: schema defaults, the rule preset named by
+    ``rules.preset``, the scene document, then ``sets`` (``--set`` overrides).
+    """
+    scene_flat = _flatten(doc or {}, where)
+    set_flat = dict(sets or [])
+    for name, value in list(scene_flat.items()) + list(set_flat.items()):
+        check_value(name, value)
+    preset_name = set_flat.get("rules.preset", scene_flat.get("rules.preset", SCHEMA["rules"]["preset"].default))
+    preset_flat = _flatten(load_preset(preset_name), f"rule preset '{preset_name}'")
+    preset_flat.pop("rules.preset", None)
+    resolved = {s: {k: copy.copy(key.default) for k, key in keys.items()} for s, keys in SCHEMA.items()}
+    for layer in (preset_flat, scene_flat, set_flat):
+        for name, value in layer.items():
+            section, _, key_name = name.partition(".")
+            resolved[section][key_name] = check_value(name, value)
+    _check_consistency(resolved)
+    return resolved
+
+
+def load_preset(name: str) -> dict:
+    """The rule preset ``rules/NAME.toml`` as a scene fragment (its ``description`` dropped); ``none``: {}."""
+    if name == "none":
+        return {}
+    path = data.find("rules", name)
+    if path is None:
+        raise SceneError(f"rules.preset = {name!r}: no such preset; known presets: none (the model), {', '.join(data.names('rules'))}.")
+    doc = read_toml(path, "rule preset")
+    doc.pop("description", None)
+    return doc
+
+
+def _check_consistency(scene: dict) -> None:
+    mat, lat, bnd = scene["material"], scene["lattice"], scene["boundary"]
+    if mat["stop_angle_deg"] > mat["rest_angle_deg"]:
+        raise SceneError(
+            f"material.stop_angle_deg = {mat['stop_angle_deg']:g} is above material.rest_angle_deg = "
+            f"{mat['rest_angle_deg']:g}: the stop angle Phi1 must not exceed the rest angle Phi0.")
+    cells_side, across = lattice_shape(scene)
+    if cells_side < 8:
+        raise SceneError(f"lattice.size_cm / lattice.dx_cm gives {cells_side} cells a side; at least 8 are needed.")
+    hele_shaw = bnd["kind"] == "hele_shaw"
+    if hele_shaw and across < 1:
+        raise SceneError(f"boundary.gap_cm = {bnd['gap_cm']:g} is narrower than one cell (lattice.dx_cm = {lat['dx_cm']:g}); "
+                         "use a finer cell or a wider gap.")
+    if hele_shaw and abs(bnd["gap_cm"] / lat["dx_cm"] - across) > 1e-6 * across:
+        # the flux per unit width is the gap's whole effect: a rounded gap would silently change it
+        raise SceneError(f"boundary.gap_cm = {bnd['gap_cm']:g} is not a whole number of cells of lattice.dx_cm = "
+                         f"{lat['dx_cm']:g}: the lattice would model a {across * lat['dx_cm']:g} cm gap; "
+                         "choose a gap that is a multiple of the cell size.")
+    cells = cells_side * across
+    need = cells * BYTES_PER_CELL
+    avail = available_memory_bytes()
+    if cells > MAX_CELLS or (avail is not None and need > avail):
+        raise SceneError(
+            f"lattice.size_cm / lattice.dx_cm gives {cells_side} x {across} cells, about {need / 2**30:.1f} GiB, "
+            f"more than this machine can hold ({(avail or 0) / 2**30:.1f} GiB free).")
+    if hele_shaw and bnd["pour_at_cm"] >= lat["size_cm"]:
+        raise SceneError(f"boundary.pour_at_cm = {bnd['pour_at_cm']:g} lies beyond the cell's open end "
+                         f"(lattice.size_cm = {lat['size_cm']:g} cm).")
+    half = lat["size_cm"] / 2
+    if bnd["kind"] == "bci" and bnd["radius_cm"] > half:
+        raise SceneError(f"boundary.radius_cm = {bnd['radius_cm']:g} does not fit on the lattice: it must be at most lattice.size_cm / 2 = {half:g} cm.")
+    src = scene["source"]
+    # Heights are i32 quanta: the tallest pile this scene can build must fit with room to spare.
+    q_cm = lat["dx_cm"] / scene["numerics"]["quanta_per_cell"]
+    open_area = math.pi * bnd["radius_cm"] ** 2 if bnd["kind"] == "bci" else lat["size_cm"] ** 2
+    poured = src["flux_cm3_s"] * min(scene["run"]["duration_s"], src["pour_s"])
+    tallest_cm = half * math.tan(math.radians(mat["rest_angle_deg"])) * 1.5 + (poured / open_area if bnd["kind"] in ("bci", "box") else 0.0)
+    if hele_shaw:   # a heap against the wall, as long as the cell, and its flowing layer
+        tallest_cm = lat["size_cm"] * math.tan(math.radians(mat["rest_angle_deg"])) * 1.5
+    if tallest_cm / q_cm > 2**30:
+        raise SceneError(
+            f"numerics.quanta_per_cell = {scene['numerics']['quanta_per_cell']} makes a height quantum of {q_cm:.3g} cm, "
+            f"too small to count a pile up to {tallest_cm:.3g} cm tall in 32-bit integers; use fewer quanta per cell.")
+    if not hele_shaw and (abs(src["x_cm"]) > half or abs(src["y_cm"]) > half):
+        raise SceneError(f"the impact point ({src['x_cm']:g}, {src['y_cm']:g}) cm lies off the lattice (half-size {half:g} cm).")
+
+
+def lattice_shape(scene: dict) -> tuple[int, int]:
+    """Cells along x and y: a square table, or a Hele-Shaw cell's length by its gap.
+
+    Examples
+    --------
+    >>> lattice_shape(resolve_scene({"boundary": {"kind": "hele_shaw", "gap_cm": 0.4}, "lattice": {"size_cm": 20.0}}))
+    (200, 4)
+    """
+    lat, bnd = scene["lattice"], scene["boundary"]
+    n = round(lat["size_cm"] / lat["dx_cm"])
+    if bnd["kind"] == "hele_shaw":
+        return n, round(bnd["gap_cm"] / lat["dx_cm"])
+    return n, n
+
+
+def available_memory_bytes() -> int | None:
+    """Memory the OS reports as available, or None where it cannot tell."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def load_scene(source: str | Path | None = None, sets: list[str] | None = None) -> tuple[dict, str]:
+    """Load a scene by built-in name or path, apply ``--set`` strings, and resolve it.
+
+    Returns the resolved scene and its name.
+
+    Examples
+    --------
+    >>> scene, name = load_scene("bcii", ["run.duration_s=2"])
+    >>> name, scene["run"]["duration_s"], scene["boundary"]["kind"]
+    ('bcii', 2.0, 'bcii')
+    """
+    source = source or "bcii"
+    path = Path(source)
+    if path.suffix == ".toml" or path.exists():
+        name, where = path.stem, str(path)
+    else:
+        found = data.find("scenes", str(source))
+        if found is None:
+            raise SceneError(f"no scene file {source} and no built-in scene of that name; built-in scenes: {', '.join(data.names('scenes'))}.")
+        path, name, where = found, str(source), f"built-in scene '{source}'"
+    doc = read_toml(path)
+    doc.pop("description", None)
+    parsed = [parse_set(s) for s in (sets or [])]
+    return resolve_scene(doc, parsed, where), name
+
+
+def dumps_scene(scene: dict) -> str:
+    """The resolved scene as TOML text, each key with its unit and meaning as a comment."""
+    lines = ["# Resolved scene: every key, defaults filled in. Units in the comments."]
+    for section, keys in SCHEMA.items():
+        lines.append(f"\n[{section}]")
+        for key_name, key in keys.items():
+            lines.append(f"{key_name} = {_toml_value(scene[section][key_name])}  # [{key.unit}] {key.meaning}")
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, float):
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    return str(value)

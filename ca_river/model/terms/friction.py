@@ -1,0 +1,70 @@
+"""Friction: what a rolling layer loses per step, and the bounds of its speed.
+
+Out of flight a layer of m quanta loses g dt mu per step, with
+
+- mu = tan Phi1 (Coulomb), or with ``rules.thin_friction`` Pouliquen's
+  mu(m) = tan Phi1 + (tan Phi0 - tan Phi1) c / (m + c), the inverse of h_stop (a thin layer
+  brakes on slopes below Phi0; c = ``material.h_stop_cm``);
+- plus, in a Hele-Shaw cell with ``boundary.wall_friction`` = mu_w > 0, the glass plates'
+  mu_w m / w (Taberlet et al. 2003; w = ``boundary.gap_cm``; compiled only then).
+
+The speed is then kept in [0, vmax] (vmax: the speed whose Coulomb run-out on the floor is
+``material.runout_cm``; it sets the time step, and each cell-step where it binds is
+counted), and a layer whose free surface is steeper than its Phi0 rolls at least at
+``material.stop_speed_cm_s``: no static friction holds it (gravity's excess there can be
+below one velocity unit per step).
+"""
+
+
+import numpy as np
+import taichi as ti
+
+from ca_river.model.terms.intmath import sdiv, ti_sdiv
+
+_SHIFT = 1 << 32
+
+
+@ti.func
+def ti_brake(eng: ti.template(), m, rest):
+    """The speed a non-flying layer of ``m`` quanta loses this step (velocity units)."""
+    brake = ti.i64(0)
+    if ti.static(eng.p.thin_friction):
+        c = ti.i64(eng.p.h_stop_quanta)
+        mu = ti.i64(eng.p.stop_slope) + (rest - ti.i64(eng.p.stop_slope)) * c // (ti.i64(m) + c)
+        brake = ti_sdiv(mu * ti.i64(eng.p.gravity_gain), ti.i64(_SHIFT))
+    else:
+        brake = ti.i64(eng.p.friction)
+    if ti.static(eng.use_wall_friction):
+        mu_w = ti.i64(eng.p.wall_friction_slope) * ti.i64(m) // ti.static(eng.p.gap_quanta)
+        brake += ti_sdiv(mu_w * ti.i64(eng.p.gravity_gain), ti.i64(_SHIFT))
+    return brake
+
+
+def brake(p, m, rest, go):
+    """:func:`ti_brake` for every cell (``go``: where the layer moves; elsewhere unused)."""
+    if p.thin_friction:
+        c = int(p.h_stop_quanta)
+        mu = p.stop_slope + (rest - p.stop_slope) * c // np.where(go, m + c, 1)
+        loss = sdiv(mu * p.gravity_gain, _SHIFT)
+    else:
+        loss = np.full(m.shape, p.friction, dtype=np.int64)
+    if p.wall_friction_slope > 0:
+        loss = loss + sdiv(p.wall_friction_slope * m // p.gap_quanta * p.gravity_gain, _SHIFT)
+    return loss
+
+
+@ti.func
+def ti_bounded(p: ti.template(), speed, surface, rest):
+    """(speed within [0, vmax] and rolling where the surface is steeper than Phi0, capped?)."""
+    capped = speed > ti.i64(p.vmax)
+    s = ti.min(ti.max(speed, ti.i64(0)), ti.i64(p.vmax))
+    if surface > rest and s < ti.i64(p.stop_speed):
+        s = ti.i64(p.stop_speed)
+    return s, capped
+
+
+def bounded(p, speed, surface, rest):
+    """:func:`ti_bounded` for every cell."""
+    capped = speed > p.vmax
+    s = np.minimum(np.maximum(speed, 0), p.vmax)
+    return np.where((surface > rest) & (s < p.stop_speed), p.stop_speed, s), capped
