@@ -19,7 +19,7 @@ comparisons' time is left out of the growth's wall time. The table is printed an
 written to ``--skip-out`` (default docs/workload_skip.txt).
 
     python experiments/workload.py --radius 8.5 --threads 1 --wall-limit 2400 --compare-skip
-    python experiments/workload.py --preset river --table 20 --radius 5.5 --threads 1 \\
+    python experiments/workload.py --table 20 --radius 5.5 --threads 1 \\
         --compare-skip --compare-at 5.5 --skip-out docs/workload_skip_river.txt
 """
 

@@ -9,7 +9,7 @@ import pytest
 
 from ca_river.experiments.convergence import COLUMNS, Point, observed_order, run_convergence
 
-TINY = {"pile": ("bcii", ["rules.preset=river", "lattice.size_cm=2.4", "run.duration_s=2.5",
+TINY = {"pile": ("bcii", ["lattice.size_cm=2.4", "run.duration_s=2.5",
                           "run.snapshot_every_s=2.5", "observe.river=false", "material.saltation_cm=0.2"])}
 
 
@@ -86,7 +86,7 @@ def test_the_saltation_fast_state_is_flagged_not_silent(tmp_path, jet_radius, wa
     from conftest import run_cli
 
     out = tmp_path / "run"
-    res = run_cli("run", "bcii", "--out", str(out), "--quiet", "--threads", "1", "--set", "rules.preset=river",
+    res = run_cli("run", "bcii", "--out", str(out), "--quiet", "--threads", "1", "--set", "rules.preset=none",
                   "--set", "lattice.size_cm=5", "--set", "run.duration_s=10", "--set", "observe.river=false",
                   "--set", f"source.jet_radius_cm={jet_radius}")
     assert res.returncode == 0, res.stderr

@@ -1,4 +1,4 @@
-"""The revolving river in small: on an imposed helicoid the river preset's outlet turns one way,
+"""The revolving river in small: on an imposed helicoid the model's outlet turns one way,
 and the helicoid reflected with the run's random fields gives the mirrored river, bit for bit
 (no built-in handedness)."""
 
@@ -17,7 +17,7 @@ def _turns(seed: int, mirror: bool) -> tuple[float, float, dict]:
 
     ``mirror``: the helicoid reflected about x = 0 and the run's random fields with it (run.mirror).
     """
-    sets = ["lattice.size_cm=12", "rules.preset=river", f"run.seed={seed}", f"run.mirror={str(mirror).lower()}"]
+    sets = ["lattice.size_cm=12", f"run.seed={seed}", f"run.mirror={str(mirror).lower()}"]
     eng = build(sets)
     p = eng.p
     from ca_river.model.scene import load_scene

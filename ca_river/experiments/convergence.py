@@ -1,6 +1,6 @@
 """``ca-river experiment convergence``: the error of each measured quantity against run time.
 
-Two reference scenes, both BCII piles with the ``river`` rule preset, are run at several
+Two reference scenes, both BCII piles of the model, are run at several
 cell sizes ``lattice.dx_cm`` and Courant numbers ``numerics.courant`` (which set the time
 step, ``dt = courant * dx / vmax``):
 
@@ -40,7 +40,7 @@ SCATTER_COLUMNS = ["quantity", "dx_cm", "seed_a", "seed_b", "value_a", "value_b"
 
 #: The reference scenes: (scene file or built-in name, --set overrides).
 SCENES = {
-    "pile": ("bcii", ["rules.preset=river", "lattice.size_cm=7", "run.duration_s=30",
+    "pile": ("bcii", ["lattice.size_cm=7", "run.duration_s=30",
                       "run.snapshot_every_s=30", "observe.river=false"]),
     "river": ("river", ["run.snapshot_every_s=10"]),
 }

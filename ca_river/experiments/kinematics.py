@@ -125,7 +125,7 @@ def table_size_cm(flux_cm3_s: float, duration_s: float) -> float:
     """A table wide enough for the pile poured at ``flux_cm3_s`` for ``duration_s``, never under 14 cm.
 
     The foot radius follows the cone's volume, r = 5.05 cm (F t / 100 cm^3)^(1/3) as measured on the
-    river preset; the table leaves 10 % of r and 1 cm of floor beyond the foot.
+    model; the table leaves 10 % of r and 1 cm of floor beyond the foot.
 
     >>> table_size_cm(0.5, 200.0), round(table_size_cm(1.0, 400.0), 1)
     (14.0, 19.6)
@@ -172,7 +172,7 @@ def run_kinematics(out: Path, fluxes=(0.25, 0.5, 1.0), seeds=(1, 2), duration_s:
     from ca_river.running.sweep import Sweep, run_sweep
 
     out = Path(out)
-    base = {"rules.preset": "river", "run.duration_s": duration_s, "lattice.size_cm": table_size_cm(max(fluxes), duration_s),
+    base = {"run.duration_s": duration_s, "lattice.size_cm": table_size_cm(max(fluxes), duration_s),
             "run.snapshot_every_s": 5.0}
     sweep = Sweep("bcii", base, {"source.flux_cm3_s": list(fluxes), "run.seed": list(seeds)})
     results = run_sweep(sweep, out / "bcii", workers=workers, resume=(out / "bcii" / "results.csv").exists(),

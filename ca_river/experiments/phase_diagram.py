@@ -1,6 +1,6 @@
 """``ca-river experiment phase-diagram``: the river's regimes over flux and pile radius (the paper's Fig. 1).
 
-For each flux F, BCII piles (rule preset ``river``) are grown with several seeds through
+For each flux F, BCII piles of the model are grown with several seeds through
 the sweep runner until the mass balance r(t) = (3 F t / (pi tan Phi0))^(1/3) reaches a
 target radius (a share of the table's half-side, capped in time). Each run's history is
 labelled again from its ``timeseries.csv`` (:func:`ca_river.observe.regimes.classify` with the
@@ -78,7 +78,7 @@ FAST = Plan(fluxes=(0.5, 3.0), seeds=(1,), size_cm=3.0, max_duration_s=4.0, samp
 
 
 def _base(plan: Plan, flux: float) -> dict:
-    return {"rules.preset": "river", "lattice.size_cm": plan.size_cm, "lattice.dx_cm": plan.dx_cm,
+    return {"lattice.size_cm": plan.size_cm, "lattice.dx_cm": plan.dx_cm,
             "run.duration_s": plan.duration_s(flux), "run.sample_every_s": plan.sample_every_s,
             "run.snapshot_every_s": plan.snapshot_every_s, "source.flux_cm3_s": flux, **plan.extra}
 
