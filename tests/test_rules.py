@@ -61,7 +61,7 @@ def test_symmetric_scene_stays_symmetric_under_the_lattice_group():
         assert np.array_equal(op(m), m)
 
 
-@pytest.mark.parametrize("sets", [["rules.preset=default"], ["rules.preset=river"],
+@pytest.mark.parametrize("sets", [["rules.preset=none"], ["rules.preset=no_memory"],
                                   ["boundary.kind=bci", "boundary.radius_cm=1.2"]])
 def test_reflected_random_field_gives_the_mirror_image_bit_for_bit(sets):
     # randomness on (rounding draws, rounding order, scatter of Phi0, saltation): reflecting the
@@ -107,7 +107,7 @@ def test_scene_compiles_only_what_it_enables():
                                       ["boundary.kind=box"],
                                       ["boundary.kind=hele_shaw", "lattice.size_cm=12", "boundary.gap_cm=0.4",
                                        "boundary.wall_friction=0.3", "observe.river=false"],
-                                      ["rules.preset=river", "rules.spill=0.005", "rules.pond_cm=0.5"]])
+                                      ["rules.preset=no_hysteresis"]])
 def test_skipping_frozen_blocks_changes_no_bit(boundary):
     # a pile on a table wider than it, so that many blocks sleep; pour, then let it settle
     sets = ["lattice.size_cm=6", "source.flux_cm3_s=1.0", "source.pour_s=5"] + boundary
