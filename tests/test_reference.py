@@ -1,4 +1,6 @@
-"""The numpy reference steps bit for bit as the Taichi kernel does, in every rule configuration.
+"""The numpy reference steps bit for bit as the Taichi kernel does: on the model (the
+defaults), on every rule preset (its ablations), on every boundary, and with each optional
+term switched off, from grown piles and from random states.
 
 Each test copies an engine's state and counters into a :class:`ReferenceStepper`, then
 steps both one step at a time and asserts that every field and both counters agree
@@ -8,6 +10,7 @@ after every step. On a mismatch the message names the first pass whose scratch d
 import numpy as np
 import pytest
 
+from ca_river import data
 from ca_river.model.reference import ReferenceStepper, isqrt
 from conftest import build
 
@@ -16,12 +19,15 @@ HELE_SHAW = ["boundary.kind=hele_shaw", "lattice.size_cm=3", "boundary.gap_cm=0.
              "observe.river=false"]
 
 SCENES = {
-    "bcii_default": ["lattice.size_cm=3", "source.flux_cm3_s=1.0"],
+    "bcii_model": ["lattice.size_cm=3", "source.flux_cm3_s=1.0"],
     "bcii_mirrored": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "run.mirror=true"],
     "bcii_floor_rounding": BASE + ["rules.random=false"],
     "box": BASE + ["boundary.kind=box"],
     "bci": BASE + ["boundary.kind=bci", "boundary.radius_cm=1"],
-    "no_directional": BASE + ["rules.directional=false"],
+    **{f"preset_{name}": BASE + [f"rules.preset={name}"] for name in data.names("rules")},
+    "no_river_terms": BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0",
+                              "rules.erosion=0"],
+    "erosion_without_thick": BASE + ["rules.thick_cm=0"],
     "coulomb_no_rest_static": BASE + ["rules.thin_friction=false", "rules.rest_static=false"],
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
@@ -116,7 +122,8 @@ def _random_state(p, rng):
     BASE + ["boundary.kind=box", "rules.directional=false", "rules.thin_friction=false",
             "rules.rest_static=false"],
     HELE_SHAW + ["boundary.wall_friction=0.5"],
-], ids=["bcii_default", "bci_floor_rounding", "box_bare", "hele_shaw"])
+    BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0"],
+], ids=["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw", "no_river_terms"])
 def test_reference_matches_engine_from_a_random_state(sets):
     eng = build(sets)
     p = eng.p

@@ -1,9 +1,58 @@
 """The rule terms of one step, one module each, each a Taichi ``ti.func`` (``ti_*``) beside
-its numpy twin (same name without the prefix). The engine and the reference compose them in
-the same order; a term that a scene does not enable is not compiled.
+its numpy twin (the same name without the prefix). :class:`ca_river.model.engine.Engine` and
+:class:`ca_river.model.reference.ReferenceStepper` compose them in the order of
+:data:`TERMS`; a term, or a part of one, that a scene does not enable is not compiled.
 
-Pass 1, exchange: :mod:`.survey` (the 16-neighbour stencil), :mod:`.failure`,
-:mod:`.settling`, :mod:`.erosion`. Pass 2, motion: :mod:`.transport`, :mod:`.gravity`,
-:mod:`.friction`, :mod:`.rounding`. Pass 3: :mod:`.gather`. Pass 4: :mod:`.source`.
-Plumbing: :mod:`.boundaries`, :mod:`.intmath`, :mod:`.blocks` (kernel only).
+Examples
+--------
+>>> [t.name for t in TERMS if t.step_pass == 1]
+['survey', 'failure', 'settling', 'erosion']
+>>> TERMS_BY_NAME["erosion"].keys
+('rules.erosion', 'rules.thick_cm')
 """
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Term:
+    """One rule term: its module, the pass of the step it acts in, and the scene keys it reads.
+
+    Attributes
+    ----------
+    name : str
+        The module in ``ca_river.model.terms``.
+    step_pass : int
+        1 exchange, 2 motion, 3 gather, 4 source; 0: consulted by every pass (plumbing).
+    keys : tuple of str
+        The scene keys that enable or set it (dotted names of :data:`ca_river.model.scene.SCHEMA`).
+    kernel_only : bool
+        A numerical device of the kernel with no numpy twin (it changes no bit).
+    """
+
+    name: str
+    step_pass: int
+    keys: tuple[str, ...] = ()
+    kernel_only: bool = False
+
+
+TERMS: tuple[Term, ...] = (
+    Term("survey", 1),
+    Term("failure", 1, ("material.rest_angle_deg", "rules.relax_deg", "rules.quenched_noise_deg")),
+    Term("settling", 1, ("material.stop_angle_deg", "material.stop_speed_cm_s", "rules.rest_static",
+                         "rules.thin_layer", "material.h_stop_cm", "rules.thick_cm")),
+    Term("erosion", 1, ("rules.erosion", "rules.thick_cm")),
+    Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent")),
+    Term("gravity", 2, ("rules.vector_gravity",)),
+    Term("friction", 2, ("rules.thin_friction", "material.h_stop_cm", "boundary.wall_friction",
+                         "material.runout_cm")),
+    Term("rounding", 2, ("rules.random", "run.mirror", "run.seed")),
+    Term("gather", 3, ("rules.saltation",)),
+    Term("source", 4, ("source.flux_cm3_s", "source.pour_s", "source.jet_radius_cm", "source.drop_height_cm",
+                       "material.restitution", "material.saltation_cm", "rules.saltation")),
+    Term("boundaries", 0, ("boundary.kind", "boundary.radius_cm", "boundary.gap_cm", "boundary.pour_at_cm")),
+    Term("intmath", 0),
+    Term("blocks", 0, ("numerics.skip_frozen",), kernel_only=True),
+)
+
+TERMS_BY_NAME = {t.name: t for t in TERMS}
