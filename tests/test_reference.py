@@ -16,6 +16,7 @@ from conftest import build
 
 BASE = ["lattice.size_cm=2.4", "source.flux_cm3_s=0.8"]
 HELE_SHAW = ["boundary.kind=hele_shaw", "lattice.size_cm=3", "boundary.gap_cm=0.5", "source.flux_cm3_s=0.8",
+             "material.saltation_cm=0",   # as the built-in scene: the grains land on the heap's top
              "observe.river=false"]
 
 SCENES = {
@@ -75,18 +76,26 @@ def _step_both_and_compare(eng, ref, steps):
     return fell, rose
 
 
+#: Scenes in which nothing can settle in the window: every grain is still in flight (30 cm).
+ALL_IN_FLIGHT = {"preset_wide_saltation"}
+
+
 @pytest.mark.parametrize("name", list(SCENES))
 def test_reference_matches_engine_on_a_grown_pile(name):
     eng = build(SCENES[name])
     eng.advance(400)
     st = eng.state()
-    assert st["static"].sum() > 0 and st["mobile"].sum() > 0 and (st["vel_x"] != 0).any()
+    assert st["mobile"].sum() > 0 and (st["vel_x"] != 0).any()
     if eng.use_flight:
         assert st["flight"].max() > 0
     ref = _attach(eng)
     assert ref.mass_balance() == eng.mass_balance()
     _, rose = _step_both_and_compare(eng, ref, 50)
-    assert rose, "the window should see mass settle (a growing pile's ground does not fail: the random states test that)"
+    if name in ALL_IN_FLIGHT:
+        assert st["static"].sum() == 0 and not rose    # the random states test its settling
+    else:
+        assert st["static"].sum() > 0
+        assert rose, "the window should see mass settle (a growing pile's ground does not fail: the random states test that)"
 
 
 def _random_state(p, rng):
@@ -121,9 +130,10 @@ def _random_state(p, rng):
     BASE + ["boundary.kind=bci", "boundary.radius_cm=1", "rules.random=false"],
     BASE + ["boundary.kind=box", "rules.directional=false", "rules.thin_friction=false",
             "rules.rest_static=false"],
-    HELE_SHAW + ["boundary.wall_friction=0.5"],
+    HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],   # flying layers pass vmax
     BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0"],
-], ids=["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw", "no_river_terms"])
+    BASE + ["rules.preset=wide_saltation"],
+], ids=["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw", "no_river_terms", "wide_saltation"])
 def test_reference_matches_engine_from_a_random_state(sets):
     eng = build(sets)
     p = eng.p

@@ -1,11 +1,15 @@
 """Boundaries: which neighbours mass cannot enter, and where it leaves the lattice.
 
+``boundary.kind`` picks one of:
+
 - ``bcii`` (open table): off the lattice is open; what is sent there is outflow.
 - ``bci`` (closed cylinder): cells outside ``boundary.radius_cm`` are wall (a mask field,
   compiled only for this boundary); off the lattice is closed.
 - ``box``: off the lattice is closed.
 - ``hele_shaw``: off the lattice is closed except beyond the far end (i >= nx, between
-  the plates), which is open and counts outflow.
+  the plates), which is open and counts outflow; the lattice resolves the gap
+  ``boundary.gap_cm`` across, and the funnel pours a line across it at
+  ``boundary.pour_at_cm`` from the side wall.
 
 A wall cell keeps whatever it holds and sends nothing; a blocked neighbour gets no share
 and does not count in the stencils.
