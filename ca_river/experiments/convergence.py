@@ -26,10 +26,11 @@ from pathlib import Path
 import numpy as np
 
 from ca_river.observe import river
-from ca_river.running.io import read_npz, read_timeseries, write_csv
+from ca_river.running.io import write_csv
+from ca_river.running.rundir import RunDir
 from ca_river.observe.observables import impact_centre
 from ca_river.experiments.kinematics import measure_run
-from ca_river.running.runner import read_status, run_scene
+from ca_river.running.runner import run_scene
 from ca_river.model.scene import SCHEMA, dumps_scene, load_scene
 
 COLUMNS = ["dx_cm", "dt_s", "wall_s", "steps", "quantity", "value", "error_vs_finest", "error_vs_law"]
@@ -98,14 +99,11 @@ def resolve(point: Point, scenes: dict | None = None) -> dict:
 def run_point(point: Point, out: Path, scenes: dict | None = None, threads: int | None = 1) -> tuple[dict, Path]:
     """Run one point into ``out/runs/NAME`` (a complete run of the same scene is reused); return
     its summary and folder."""
-    import json
-
     scene = resolve(point, scenes)
-    folder = Path(out) / "runs" / point.name
-    same = (folder / "scene.toml").is_file() and (folder / "scene.toml").read_text() == dumps_scene(scene)
-    if same and read_status(folder) == "complete":
-        return json.loads((folder / "summary.json").read_text()), folder
-    return run_scene(scene, folder, threads=threads, force=True, progress=False), folder
+    run = RunDir(Path(out) / "runs" / point.name)
+    if run.scene_text() == dumps_scene(scene) and run.status() == "complete":
+        return run.summary(), run.path
+    return run_scene(scene, run.path, threads=threads, force=True, progress=False), run.path
 
 
 def measure_pile(run_dir: Path) -> dict:
@@ -116,22 +114,19 @@ def measure_pile(run_dir: Path) -> dict:
     ``(3 F t / (pi tan Phi0))^(1/3)``; ``flank_slope_deg`` is the median over azimuth of the
     slope between 0.3 r and 0.8 r on the last snapshot.
     """
-    import json
-
-    run_dir = Path(run_dir)
-    scene, _ = load_scene(str(run_dir / "scene.toml"))
-    ts = read_timeseries(run_dir)
+    run = RunDir(run_dir)
+    scene, ts = run.scene(), run.timeseries()
     t, r = ts["time_s"], ts["radius_cm"]
     late = (t >= t[-1] / 3) & (r > 0) & (t > 0)
     exponent = float(np.polyfit(np.log(t[late]), np.log(r[late]), 1)[0]) if late.sum() >= 3 else math.nan
     flux, phi0 = scene["source"]["flux_cm3_s"], math.radians(scene["material"]["rest_angle_deg"])
     law_r = (3 * flux * t[-1] / (math.pi * math.tan(phi0))) ** (1 / 3)
-    last = read_npz(sorted((run_dir / "snapshots").glob("snap_*.npz"))[-1])
+    last = run.last_snapshot()
     static, dx = last["static_cm"].astype(float), float(last["dx_cm"])
     centre = impact_centre(scene, static.shape, dx)
     R = float(r[-1])
     flank = float(np.nanmedian(river.slope_by_azimuth(static, dx, centre, 0.3 * R, 0.8 * R))) if R > 0 else math.nan
-    summary = json.loads((run_dir / "summary.json").read_text())
+    summary = run.summary()
     return {"r_t_exponent": exponent, "r_law_ratio": float(R / law_r), "flank_slope_deg": flank,
             "mass_residual_cm3": float(summary["mass"]["residual_cm3"])}
 
@@ -293,8 +288,8 @@ def run_convergence(out: Path, points: list[Point] | None = None, scenes: dict |
     results = []
     for point in points:
         summary, folder = run_point(point, out, scenes, threads)
-        scene, _ = load_scene(str(folder / "scene.toml"))
-        res = {"point": point, "summary": summary, "values": measure(point, folder), "laws": laws(scene)}
+        res = {"point": point, "summary": summary, "values": measure(point, folder),
+               "laws": laws(RunDir(folder).scene())}
         results.append(res)
         if progress:
             err = summary["errors"]

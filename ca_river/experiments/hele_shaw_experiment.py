@@ -17,8 +17,8 @@ import numpy as np
 
 from ca_river.errors import SceneError
 from ca_river.observe.hele_shaw import summarise
-from ca_river.running.io import read_timeseries, write_csv
-from ca_river.model.scene import load_scene
+from ca_river.running.io import write_csv
+from ca_river.running.rundir import RunDir
 from ca_river.running.sweep import Sweep, run_sweep
 
 COLUMNS = ["gap_cm", "flux_cm3_s", "seed", "x_ci_cm", "t_ci_s", "stall_share_before", "stall_share_after",
@@ -75,10 +75,10 @@ def run_hele_shaw(out: Path, *, fluxes=(0.125, 0.25, 0.5), gaps=(0.4, 0.8, 1.2),
 def measure_cell(run_dir: Path) -> dict:
     """The ``hele_shaw`` numbers of a finished run folder, measured again from its time series
     (so that folders written by an older version are measured by this one's criteria); {} if unreadable."""
-    run_dir = Path(run_dir)
+    run = RunDir(run_dir)
     try:
-        scene, _ = load_scene(str(run_dir / "scene.toml"))
-        return summarise(read_timeseries(run_dir), scene, scene["lattice"]["dx_cm"])
+        scene = run.scene()
+        return summarise(run.timeseries(), scene, scene["lattice"]["dx_cm"])
     except (OSError, KeyError, ValueError, IndexError, SceneError):
         return {}
 

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from ca_river.observe import river
-from ca_river.running.io import read_npz, read_timeseries, write_csv
+from ca_river.running.io import write_csv
+from ca_river.running.rundir import RunDir
 from ca_river.observe.observables import impact_centre
-from ca_river.model.scene import load_scene
 
 COLUMNS = ["flux_cm3_s", "seed", "boundary", "direction", "revolutions", "omega_r_exponent", "omega_t_exponent",
            "omega_law_ratio", "omega_law_ratio_runout", "delta_r_cm", "river_slope_deg", "far_slope_deg", "theta_c_deg", "onset_radius_cm",
@@ -30,14 +30,15 @@ COLUMNS = ["flux_cm3_s", "seed", "boundary", "direction", "revolutions", "omega_
 
 def measure_run(run_dir: Path) -> dict:
     """The kinematic row of one finished run folder (see :data:`COLUMNS`)."""
-    run_dir = Path(run_dir)
-    scene, _ = load_scene(str(run_dir / "scene.toml"))
-    ts = read_timeseries(run_dir)
+    run = RunDir(run_dir)
+    scene, ts = run.scene(), run.timeseries()
     flux = scene["source"]["flux_cm3_s"]
     t, r, az, omega = ts["time_s"], ts["radius_cm"], ts["river_azimuth_deg"], ts["omega_rad_s"]
     continuous = ts["regime"] == "continuous"
     row = {"flux_cm3_s": flux, "seed": scene["run"]["seed"], "boundary": scene["boundary"]["kind"],
-           "run_dir": str(run_dir)}
+           "run_dir": str(run.path),
+           # the run's own Phi0 and Phi1, the lines its slope profile is drawn against
+           "_angles": (scene["material"]["rest_angle_deg"], scene["material"]["stop_angle_deg"])}
     nan = math.nan
     if not continuous.any():
         row.update(direction=0, revolutions=0.0, omega_r_exponent=nan, omega_t_exponent=nan, omega_law_ratio=nan,
@@ -64,7 +65,7 @@ def measure_run(run_dir: Path) -> dict:
     t_exp = np.polyfit(np.log(w_t[good]), np.log(w_om[good]), 1)[0] if good.sum() >= 3 else nan
     # measured delta_r: the helicoid's jump at the foot while the river runs; measured Phi0: the far slope
     delta_r = float(np.nanmedian(ts["helicoid_jump_cm"][after]))
-    last = read_npz(sorted((run_dir / "snapshots").glob("snap_*.npz"))[-1])
+    last = run.last_snapshot()
     static, dx = last["static_cm"].astype(float), float(last["dx_cm"])
     centre = impact_centre(scene, static.shape, dx)
     R = float(r[-1])
@@ -134,12 +135,18 @@ def table_size_cm(flux_cm3_s: float, duration_s: float) -> float:
     return max(14.0, round(2.0 * (1.1 * radius + 1.0), 1))
 
 
-def plot_profiles(rows: list[dict], out: Path, rest_deg: float, stop_deg: float) -> None:
+def plot_profiles(rows: list[dict], out: Path, rest_deg: float | None = None, stop_deg: float | None = None) -> None:
     """``slope_vs_azimuth.png`` (the paper's Fig. 3) and ``crater.png``, in each river's frame.
 
     The flank slope (0.3 R to 0.8 R) and the crater's crest height above the centre against
-    the angle behind the river at the end of each run with a river; Phi0 and Phi1 dashed.
+    the angle behind the river at the end of each run with a river; Phi0 and Phi1 dashed:
+    ``rest_deg`` and ``stop_deg`` where given, else those of the runs' own scenes
+    (:func:`scene_angles`).
     """
+    if rest_deg is None or stop_deg is None:
+        rests, stops = scene_angles(rows)
+    else:
+        rests, stops = [rest_deg], [stop_deg]
     import matplotlib
 
     matplotlib.use("Agg")
@@ -154,9 +161,10 @@ def plot_profiles(rows: list[dict], out: Path, rest_deg: float, stop_deg: float)
                 ax.plot(prof[angle_key], prof[key], lw=1,
                         label=f"F={row['flux_cm3_s']:g}, seed {row['seed']}, {row['boundary']}")
         if key == "slope_deg":
-            for value, text in ((rest_deg, "Phi0"), (stop_deg, "Phi1")):
-                ax.axhline(value, color="k", ls="--", lw=0.8)
-                ax.text(362, value, text, fontsize=7, va="center")
+            for values, text in ((rests, "Phi0"), (stops, "Phi1")):
+                for value in values:
+                    ax.axhline(value, color="k", ls="--", lw=0.8)
+                    ax.text(362, value, text, fontsize=7, va="center")
         ax.set_xlim(0, 360)
         ax.set_xlabel("angle behind the river (deg)")
         ax.set_ylabel(ylabel)
@@ -164,6 +172,16 @@ def plot_profiles(rows: list[dict], out: Path, rest_deg: float, stop_deg: float)
         fig.tight_layout()
         fig.savefig(Path(out) / name, dpi=100)
         plt.close(fig)
+
+
+def scene_angles(rows: list[dict]) -> tuple[list[float], list[float]]:
+    """The distinct Phi0 and Phi1 (deg) of the runs behind ``rows`` (from their own scene.toml).
+
+    >>> scene_angles([{"_angles": (36.5, 33.0)}, {"_angles": (36.5, 33.0)}, {}])
+    ([36.5], [33.0])
+    """
+    angles = [row["_angles"] for row in rows if "_angles" in row]
+    return sorted({a[0] for a in angles}), sorted({a[1] for a in angles})
 
 
 def run_kinematics(out: Path, fluxes=(0.25, 0.5, 1.0), seeds=(1, 2), duration_s: float = 200.0,
@@ -183,8 +201,7 @@ def run_kinematics(out: Path, fluxes=(0.25, 0.5, 1.0), seeds=(1, 2), duration_s:
     rows = [measure_run(Path(r["run_dir"])) for r in results if r["status"] == "complete"]
     write_csv(out / "kinematics.csv", COLUMNS, rows)
     plot(rows, out)
-    material = load_scene("bcii")[0]["material"]
-    plot_profiles(rows, out, material["rest_angle_deg"], material["stop_angle_deg"])
+    plot_profiles(rows, out)
     turning = [r for r in rows if r["direction"] != 0]
     if turning:   # the GIF of the run that turned most after its river settled
         from ca_river.running.render import render_run

@@ -32,9 +32,9 @@ from ca_river.observe import regimes
 
 from ca_river.observe import topography
 from ca_river.errors import SceneError
-from ca_river.running.io import read_npz, read_timeseries, write_csv
+from ca_river.running.io import read_npz, write_csv
+from ca_river.running.rundir import RunDir
 from ca_river.observe.observables import impact_centre
-from ca_river.model.scene import load_scene
 
 PHASE_COLUMNS = ["flux_cm3_s", "seed", "r1_cm", "r2_cm", "r3_cm"]
 RUN_COLUMNS = ["flux_cm3_s", "seed", "final_radius_cm", "sim_time_s", "wall_s", "samples", "share_unstable",
@@ -65,8 +65,13 @@ class Plan:
     snapshot_every_s: float = 5.0
     extra: dict = field(default_factory=dict)
 
-    def duration_s(self, flux: float, phi0_deg: float = 36.5) -> float:
-        """Time for the mass-balance radius to reach the target radius at ``flux`` (capped)."""
+    def duration_s(self, flux: float, phi0_deg: float) -> float:
+        """Time for the mass-balance radius of a pile of rest angle ``phi0_deg`` to reach the
+        target radius at ``flux`` (capped).
+
+        >>> FULL.duration_s(0.25, 36.5), FULL.duration_s(2.0, 36.5)
+        (800.0, 144.6)
+        """
         r = self.target_frac * self.size_cm / 2.0
         t = math.pi * math.tan(math.radians(phi0_deg)) * r ** 3 / (3.0 * flux)
         return float(min(self.max_duration_s, round(t, 1)))
@@ -78,8 +83,12 @@ FAST = Plan(fluxes=(0.5, 3.0), seeds=(1,), size_cm=3.0, max_duration_s=4.0, samp
 
 
 def _base(plan: Plan, flux: float) -> dict:
+    """The fixed keys of one flux's sweep; the duration from the Phi0 of the scene the piles run."""
+    from ca_river.running.sweep import Sweep
+
+    phi0 = Sweep("bcii", dict(plan.extra), {}).scene_for({})["material"]["rest_angle_deg"]
     return {"lattice.size_cm": plan.size_cm, "lattice.dx_cm": plan.dx_cm,
-            "run.duration_s": plan.duration_s(flux), "run.sample_every_s": plan.sample_every_s,
+            "run.duration_s": plan.duration_s(flux, phi0), "run.sample_every_s": plan.sample_every_s,
             "run.snapshot_every_s": plan.snapshot_every_s, "source.flux_cm3_s": flux, **plan.extra}
 
 
@@ -130,9 +139,8 @@ def share_by_radius(radius_cm, labels, edges_cm) -> list[float]:
 
 def measure_run(run_dir: Path) -> dict:
     """One run's row: r1, r2, r3, regime shares, stop-up fronts and the last snapshot's topography."""
-    run_dir = Path(run_dir)
-    scene, _ = load_scene(str(run_dir / "scene.toml"))
-    ts = read_timeseries(run_dir)
+    run = RunDir(run_dir)
+    scene, ts = run.scene(), run.timeseries()
     labels, speeds = regimes.label_history(ts, scene)
     t, r = ts["time_s"], ts["radius_cm"]
     radii = regimes.transition_radii(t, r, labels, window_s=scene["observe"]["river_window_s"] / 2)
@@ -141,14 +149,11 @@ def measure_run(run_dir: Path) -> dict:
     flowing = np.nan_to_num(ts["foot_flux_cm3"]) > 1e-4
     edges = np.arange(0.0, math.ceil(float(np.nanmax(r))) + 1.0, 1.0)
     settled = t - t[0] >= scene["observe"]["river_window_s"] / 2     # the first window has no settled label
-    snaps = sorted((run_dir / "snapshots").glob("snap_*.npz"))
-    summary = {}
+    snaps = run.snapshots()
     try:
-        import json
-
-        summary = json.loads((run_dir / "summary.json").read_text())
+        summary = run.summary()
     except (OSError, ValueError):
-        pass
+        summary = {}
     row = {"flux_cm3_s": scene["source"]["flux_cm3_s"], "seed": scene["run"]["seed"],
            "r1_cm": radii["r1"], "r2_cm": radii["r2"], "r3_cm": radii["r3"],
            "final_radius_cm": float(r[-1]), "sim_time_s": float(t[-1]), "wall_s": summary.get("wall_s", math.nan),
@@ -158,16 +163,14 @@ def measure_run(run_dir: Path) -> dict:
            "intermittent_share_by_radius": " ".join(f"{lo:g}-{hi:g}:{s:.2f}" for lo, hi, s in zip(
                edges[:-1], edges[1:], share_by_radius(r[settled], [labels[k] for k in np.nonzero(settled)[0]],
                                                       edges)) if np.isfinite(s)),
-           "run_dir": str(run_dir)}
+           "run_dir": str(run.path)}
     for lab in regimes.LABELS:
         row[f"share_{lab}"] = labels.count(lab) / len(labels)
     topo = {}
     if snaps:
         last = read_npz(snaps[-1])
         static, dx = last["static_cm"].astype(float), float(last["dx_cm"])
-        topo = topography.measure(static, dx, impact_centre(scene, static.shape, dx),
-                                  rest_deg=scene["material"]["rest_angle_deg"],
-                                  stop_deg=scene["material"]["stop_angle_deg"])
+        topo = topography.measure(static, dx, impact_centre(scene, static.shape, dx))
     for key in RUN_COLUMNS[RUN_COLUMNS.index("ring_width_cm"):-1]:
         row[key] = topo.get(key, math.nan)
     row["_labels"], row["_radius"], row["_time"] = labels, r, t

@@ -198,8 +198,7 @@ def valley_crest_slopes(static_cm: np.ndarray, dx_cm: float, centre, r_inner_cm:
 
 
 def find_deltas(static_cm: np.ndarray, dx_cm: float, centre, *, bins: int = 180, baseline_deg: float = 90.0,
-                min_base_cm: float | None = None, max_width_deg: float = 60.0, rest_deg: float = 36.5,
-                stop_deg: float = 33.0) -> list[dict]:
+                min_base_cm: float | None = None, max_width_deg: float = 60.0) -> list[dict]:
     """Deltas at the foot: lobes of the footprint that stand out beyond the foot around them.
 
     The baseline foot is the running median of the foot radius (:func:`foot_radius_by_azimuth`)
@@ -259,12 +258,11 @@ def find_deltas(static_cm: np.ndarray, dx_cm: float, centre, *, bins: int = 180,
             k += 1
         if len(run) * w > max_width_deg:
             continue
-        deltas.append(_measure_delta(static_cm, dx_cm, centre, run, foot, base, lobe, bins, half, rest_deg,
-                                     stop_deg))
+        deltas.append(_measure_delta(static_cm, dx_cm, centre, run, foot, base, lobe, bins, half))
     return [d for d in deltas if d is not None]
 
 
-def _measure_delta(static_cm, dx_cm, centre, run, foot, base, lobe, bins, half, rest_deg, stop_deg):
+def _measure_delta(static_cm, dx_cm, centre, run, foot, base, lobe, bins, half):
     w = 360.0 / bins
     centres = bin_centres_deg(bins)
     r_cone = float(np.median(base[run]))
@@ -309,8 +307,8 @@ def _measure_delta(static_cm, dx_cm, centre, run, foot, base, lobe, bins, half, 
             "l_predicted_cm": predicted_delta_extent_cm(base_cm, cone_deg, slope) if np.isfinite(slope) else math.nan}
 
 
-def measure(static_cm: np.ndarray, dx_cm: float, centre, *, rest_deg: float = 36.5, stop_deg: float = 33.0,
-            ring_threshold_deg: float = 0.25, ring_contrast: float = 1.5) -> dict:
+def measure(static_cm: np.ndarray, dx_cm: float, centre, *, ring_threshold_deg: float = 0.25,
+            ring_contrast: float = 1.5) -> dict:
     """The topography numbers of one pile (see the module's docstring): ring, valleys and crests, deltas.
 
     The ring is the outer band where the slope's rms undulation (:func:`roughness_by_radius`)
@@ -351,7 +349,7 @@ def measure(static_cm: np.ndarray, dx_cm: float, centre, *, rest_deg: float = 36
     out["valley_slope_deg"], out["crest_slope_deg"] = vc["valley_deg"], vc["crest_deg"]
     vc = valley_crest_slopes(static_cm, dx_cm, centre, 0.5 * R, R - 0.2)
     out["outer_valley_slope_deg"], out["outer_crest_slope_deg"] = vc["valley_deg"], vc["crest_deg"]
-    deltas = find_deltas(static_cm, dx_cm, centre, rest_deg=rest_deg, stop_deg=stop_deg)
+    deltas = find_deltas(static_cm, dx_cm, centre)
     out["deltas"] = len(deltas)
     for key, name in (("base_cm", "delta_base_cm"), ("l_cm", "delta_l_cm"), ("l_predicted_cm", "delta_l_predicted_cm"),
                       ("slope_deg", "delta_slope_deg"), ("cone_slope_deg", "cone_slope_deg")):

@@ -87,15 +87,15 @@ def read_npz(path: Path) -> dict[str, np.ndarray]:
         return {k: data[k] for k in data.files}
 
 
-def read_timeseries(run_dir) -> dict:
-    """The columns of a run's ``timeseries.csv`` as arrays: text for ``regime``, floats
-    otherwise (NaN for an empty cell). Refuses an empty file in one sentence."""
+def read_columns(path) -> dict:
+    """The columns of a CSV file such as a run's time series as arrays: text for ``regime``,
+    floats otherwise (NaN for an empty cell). Refuses an empty file in one sentence."""
     from ca_river.errors import SceneError
 
-    with open(Path(run_dir) / "timeseries.csv", newline="") as fh:
+    with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
     if not rows:
-        raise SceneError(f"{run_dir}/timeseries.csv has no rows.")
+        raise SceneError(f"{path} has no rows.")
     out = {}
     for key in rows[0]:
         if key == "regime":

@@ -12,6 +12,7 @@ import numpy as np
 
 from ca_river.errors import SceneError
 from ca_river.running.io import read_npz
+from ca_river.running.rundir import RunDir
 
 #: A cell is drawn as flowing when its rolling layer is thicker than this (cm), a tenth of a grain.
 FLOWING_CM = 0.002
@@ -83,21 +84,20 @@ def render_run(run_dir: Path, fps: float = 8.0) -> Path:
     """
     import imageio.v2 as imageio
 
-    run_dir = Path(run_dir)
-    snaps = sorted((run_dir / "snapshots").glob("snap_*.npz"))
+    run = RunDir(run_dir)
+    snaps = run.snapshots()
     if not snaps:
-        raise SceneError(f"{run_dir} has no snapshots/snap_*.npz to render.")
-    frames_dir = run_dir / "frames"
-    frames_dir.mkdir(exist_ok=True)
+        raise SceneError(f"{run.path} has no {RunDir.SNAPSHOTS}/snap_*.npz to render.")
+    run.frames_dir.mkdir(exist_ok=True)
     images = []
     for snap in snaps:
-        png = frames_dir / (snap.stem.replace("snap_", "frame_") + ".png")
+        png = run.frame_path(snap)
         render_frame(read_npz(snap), png)
         images.append(imageio.imread(png))
     shape = images[0].shape
     images = [im for im in images if im.shape == shape]
-    gif = run_dir / "pile.gif"
-    tmp = run_dir / ".pile.gif.tmp"
+    gif = run.gif_path
+    tmp = gif.with_name(f".{gif.name}.tmp")
     imageio.mimsave(tmp, images, format="GIF", duration=1.0 / fps, loop=0)
     tmp.replace(gif)
     return gif

@@ -28,7 +28,6 @@ Examples
 from __future__ import annotations
 
 import itertools
-import json
 import os
 import subprocess
 import sys
@@ -40,7 +39,7 @@ from typing import Any
 
 from ca_river.errors import SceneError
 from ca_river.running.io import atomic_write_text, write_csv, write_json
-from ca_river.running.runner import read_status
+from ca_river.running.rundir import RunDir
 from ca_river.model.scene import _toml_value, check_value, dumps_scene, load_scene, read_toml
 
 #: Numbers of a run's summary.json copied into results.csv.
@@ -117,7 +116,7 @@ def _row(sweep: Sweep, point: dict, run_dir: Path) -> dict:
     row = {k: point[k] for k in sweep.keys}
     row["run_dir"] = str(run_dir)
     try:
-        s = json.loads((run_dir / "summary.json").read_text())
+        s = RunDir(run_dir).summary()
     except (OSError, ValueError):
         s = {}
     river = s.get("river", {})
@@ -149,12 +148,11 @@ def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", workers: int 
     for index, point in enumerate(points):
         run_dir = out / "runs" / f"{index:04d}"
         scene_file = out / "points" / f"{index:04d}.toml"
-        status = read_status(run_dir)
-        if resume and status == "complete":
+        if resume and RunDir(run_dir).status() == "complete":
             rows[index] = _row(sweep, point, run_dir)
             continue
         atomic_write_text(scene_file, dumps_scene(scenes[index]))
-        unfinished = resume and (run_dir / "checkpoint.npz").is_file()
+        unfinished = resume and RunDir(run_dir).has_checkpoint()
         todo.append((index, point, str(scene_file), str(run_dir), unfinished))
     write_json(out / "sweep.json", {"scene": sweep.scene, "set": sweep.fixed, "values": sweep.values,
                                     "points": len(points)})
