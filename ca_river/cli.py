@@ -45,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true")
 
     exp = sub.add_parser("experiment", help="run a named experiment")
-    exp.add_argument("name", choices=("stability", "kinematics", "hele-shaw", "phase-diagram", "convergence"))
+    exp.add_argument("name", choices=tuple(EXPERIMENTS))
     exp.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME)")
     exp.add_argument("--fast", action="store_true", help="leave out the slowest cases (phase-diagram, hele-shaw: tiny scenes)")
     exp.add_argument("--executor", choices=("local", "dask"), default="local", help="phase-diagram, hele-shaw: the sweep's executor")
@@ -89,112 +89,88 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args) -> int:
-    from ca_river import data
-    from ca_river.model.scene import describe_keys, load_scene
-
     workers = getattr(args, "workers", None)   # sweep and the experiments that run several piles
     if workers is not None and workers < 1:
         raise SceneError(f"--workers must be at least 1, not {workers}.")
-    if args.command == "scenes":
-        for name in data.names("scenes"):
-            print(f"{name:16s} {_description('scenes', name)}")
-        return 0
-    if args.command == "presets":
-        for name in data.names("rules"):
-            print(f"{name:16s} {_description('rules', name)}")
-        return 0
-    if args.command == "keys":
-        if args.markdown:
-            print("| key | default | unit | meaning |\n| --- | --- | --- | --- |")
-        for name, default, unit, meaning in describe_keys():
-            if args.markdown:
-                print(f"| `{name}` | {default} | {unit} | {meaning} |")
-            else:
-                print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
-        return 0
-    if args.command == "experiment" and args.name == "phase-diagram":
-        from ca_river.experiments.phase_diagram import FAST, FULL, run_phase_diagram
-
-        out = args.out or Path("runs") / args.name
-        rows = run_phase_diagram(out, FAST if args.fast else FULL, executor=args.executor, workers=args.workers)
-        fmt = lambda v: "-" if not math.isfinite(v) else f"{v:.2f}"  # noqa: E731
-        for r in rows:
-            print(f"F={r['flux_cm3_s']:g} seed {r['seed']}: r1 {fmt(r['r1_cm'])}, r2 {fmt(r['r2_cm'])}, "
-                  f"r3 {fmt(r['r3_cm'])} cm")
-        print((out / "top_views.txt").read_text().strip())
-        print(f"{out / 'phase_diagram.csv'}, {out / 'phase_diagram.png'}")
-        return 0
-    if args.command == "experiment" and args.name == "kinematics":
-        from ca_river.experiments.kinematics import run_kinematics
-
-        out = args.out or Path("runs") / args.name
-        fluxes = parse_list(args.fluxes, "--fluxes", float) if args.fluxes else \
-            ((0.25, 0.5) if args.fast else (0.25, 0.5, 1.0))
-        seeds = parse_list(args.seeds, "--seeds", int) if args.seeds else ((1,) if args.fast else (1, 2))
-        duration = args.duration if args.duration is not None else (120.0 if args.fast else 200.0)
-        if duration <= 0 or min(fluxes) <= 0:
-            raise SceneError("--duration and every flux of --fluxes must be positive.")
-        rows = run_kinematics(out, fluxes=fluxes, seeds=seeds, duration_s=duration, workers=args.workers)
-        for r in rows:
-            print(f"F={r['flux_cm3_s']:g} seed {r['seed']} {r['boundary']}: direction {r['direction']:+d}, "
-                  f"{r['revolutions']:.1f} turns after the river settled at r = {r['onset_radius_cm']:.2f} cm, "
-                  f"omega ~ r^{r['omega_r_exponent']:.2f}, t^{r['omega_t_exponent']:.2f}, "
-                  f"law ratio {r['omega_law_ratio']:.2f} (with delta_r = run-out: {r['omega_law_ratio_runout']:.2f}), "
-                  f"river {r['river_slope_deg']:.1f} vs far {r['far_slope_deg']:.1f} deg")
-        print(f"{out / 'kinematics.csv'}")
-        return 0
-    if args.command == "experiment" and args.name == "hele-shaw":
-        return _hele_shaw(args)
-    if args.command == "experiment" and args.name == "convergence":
-        from ca_river.experiments.convergence import plan, report, run_convergence
-        from ca_river.running.runner import check_out_dir
-
-        if args.threads is not None and args.threads < 1:
-            raise SceneError(f"--threads must be at least 1, not {args.threads}.")
-        out = args.out or Path("runs") / args.name
-        check_out_dir(out, force=True)
-        result = run_convergence(out, plan(fast=args.fast), threads=args.threads or 1)
-        print(report(result))
-        print(f"{out / 'convergence.csv'}")
-        return 0
     if args.command == "experiment":
-        from ca_river.running.runner import check_out_dir
-        from ca_river.experiments.stability import run_stability
+        return EXPERIMENTS[args.name](args)
+    return COMMANDS[args.command](args)
 
-        out = args.out or Path("runs") / args.name
-        check_out_dir(out, force=True)
-        rows = run_stability(out, include_slow=not args.fast)
-        bad = [r["case"] for r in rows if r["outcome"] == "ok" and not (
-            r["finite"] and r["mass_residual_cm3"] == 0 and r["above_rest_cells"] == 0)]
-        print(f"{out / 'stability.csv'}: {len(rows)} cases, {len(bad)} failing" + (f": {', '.join(bad)}" if bad else ""))
-        return 1 if bad else 0
-    if args.command == "sweep":
-        from ca_river.running.sweep import load_sweep, run_sweep
 
-        rows = run_sweep(load_sweep(args.file), args.out, executor=args.executor, workers=args.workers,
-                         scheduler=args.scheduler, resume=args.resume, force=args.force, progress=not args.quiet)
-        failed = [r for r in rows if r["status"] != "complete"]
-        print(f"{args.out}: {len(rows) - len(failed)} of {len(rows)} points complete; results in {args.out / 'results.csv'}")
-        return 1 if failed else 0
-    if args.command == "bench":
-        from ca_river.experiments.bench import main_bench
-
-        try:
-            sizes = tuple(int(x) for x in args.sizes.split(","))
-        except ValueError:
-            raise SceneError(f"--sizes must be comma-separated whole numbers, not {args.sizes!r}.") from None
-        if any(n < 16 or n > 16384 for n in sizes):
-            raise SceneError("--sizes must lie between 16 and 16384 cells a side.")
-        return main_bench(args.json, args.arch, args.threads, sizes)
-    if args.command == "render":
-        from ca_river.running.render import render_run
-
-        print(render_run(args.run_dir))
-        return 0
+def _check_threads(args) -> None:
     if args.threads is not None and args.threads < 1:
         raise SceneError(f"--threads must be at least 1, not {args.threads}.")
+
+
+def _experiment_out(args) -> Path:
+    return args.out or Path("runs") / args.name
+
+
+# --------------------------------------------------------------------------- commands
+
+def _scenes(args) -> int:
+    from ca_river import data
+
+    for name in data.names("scenes"):
+        print(f"{name:16s} {_description('scenes', name)}")
+    return 0
+
+
+def _presets(args) -> int:
+    from ca_river import data
+
+    for name in data.names("rules"):
+        print(f"{name:16s} {_description('rules', name)}")
+    return 0
+
+
+def _keys(args) -> int:
+    from ca_river.model.scene import describe_keys
+
+    if args.markdown:
+        print("| key | default | unit | meaning |\n| --- | --- | --- | --- |")
+    for name, default, unit, meaning in describe_keys():
+        if args.markdown:
+            print(f"| `{name}` | {default} | {unit} | {meaning} |")
+        else:
+            print(f"{name:28s} {default!s:>10} {unit:8s} {meaning}")
+    return 0
+
+
+def _sweep(args) -> int:
+    from ca_river.running.sweep import load_sweep, run_sweep
+
+    rows = run_sweep(load_sweep(args.file), args.out, executor=args.executor, workers=args.workers,
+                     scheduler=args.scheduler, resume=args.resume, force=args.force, progress=not args.quiet)
+    failed = [r for r in rows if r["status"] != "complete"]
+    print(f"{args.out}: {len(rows) - len(failed)} of {len(rows)} points complete; results in {args.out / 'results.csv'}")
+    return 1 if failed else 0
+
+
+def _bench(args) -> int:
+    from ca_river.experiments.bench import main_bench
+
+    try:
+        sizes = tuple(int(x) for x in args.sizes.split(","))
+    except ValueError:
+        raise SceneError(f"--sizes must be comma-separated whole numbers, not {args.sizes!r}.") from None
+    if any(n < 16 or n > 16384 for n in sizes):
+        raise SceneError("--sizes must lie between 16 and 16384 cells a side.")
+    return main_bench(args.json, args.arch, args.threads, sizes)
+
+
+def _render(args) -> int:
+    from ca_river.running.render import render_run
+
+    print(render_run(args.run_dir))
+    return 0
+
+
+def _run(args) -> int:
+    from ca_river.model.scene import load_scene
     from ca_river.running.runner import RunInterrupted, resume_run, run_scene
 
+    _check_threads(args)
     try:
         if args.resume is not None:
             if args.sets or args.out:
@@ -216,13 +192,81 @@ def _dispatch(args) -> int:
             raise SceneError(f"the {args.arch} device refused this lattice (too many cells for one dispatch); "
                              "use a smaller lattice or --arch cpu.") from None
         raise
+    _print_run(out, summary)
+    return 0
+
+
+def _print_run(out: Path, summary: dict) -> None:
+    """The run's warnings on stderr, then one line of what it did."""
     for warning in summary.get("errors", {}).get("warnings", []):
         print(f"ca-river: warning: {warning}", file=sys.stderr)
     mass = summary["mass"]
     print(f"{out}: {summary['steps']} steps, {summary['sim_time_s']:.1f} s simulated in {summary['wall_s']:.1f} s on {summary['arch']}; "
           f"radius {summary['final']['radius_cm']:.2f} cm; mass injected {mass['injected_cm3']:.3f} cm^3, "
           f"on lattice {mass['on_lattice_cm3']:.3f}, outflow {mass['outflow_cm3']:.3f}, residual {mass['residual_cm3']:g}")
+
+
+# --------------------------------------------------------------------------- experiments
+
+def _phase_diagram(args) -> int:
+    from ca_river.experiments.phase_diagram import FAST, FULL, run_phase_diagram
+
+    out = _experiment_out(args)
+    rows = run_phase_diagram(out, FAST if args.fast else FULL, executor=args.executor, workers=args.workers)
+    fmt = lambda v: "-" if not math.isfinite(v) else f"{v:.2f}"  # noqa: E731
+    for r in rows:
+        print(f"F={r['flux_cm3_s']:g} seed {r['seed']}: r1 {fmt(r['r1_cm'])}, r2 {fmt(r['r2_cm'])}, "
+              f"r3 {fmt(r['r3_cm'])} cm")
+    print((out / "top_views.txt").read_text().strip())
+    print(f"{out / 'phase_diagram.csv'}, {out / 'phase_diagram.png'}")
     return 0
+
+
+def _kinematics(args) -> int:
+    from ca_river.experiments.kinematics import run_kinematics
+
+    out = _experiment_out(args)
+    fluxes = parse_list(args.fluxes, "--fluxes", float) if args.fluxes else \
+        ((0.25, 0.5) if args.fast else (0.25, 0.5, 1.0))
+    seeds = parse_list(args.seeds, "--seeds", int) if args.seeds else ((1,) if args.fast else (1, 2))
+    duration = args.duration if args.duration is not None else (120.0 if args.fast else 200.0)
+    if duration <= 0 or min(fluxes) <= 0:
+        raise SceneError("--duration and every flux of --fluxes must be positive.")
+    rows = run_kinematics(out, fluxes=fluxes, seeds=seeds, duration_s=duration, workers=args.workers)
+    for r in rows:
+        print(f"F={r['flux_cm3_s']:g} seed {r['seed']} {r['boundary']}: direction {r['direction']:+d}, "
+              f"{r['revolutions']:.1f} turns after the river settled at r = {r['onset_radius_cm']:.2f} cm, "
+              f"omega ~ r^{r['omega_r_exponent']:.2f}, t^{r['omega_t_exponent']:.2f}, "
+              f"law ratio {r['omega_law_ratio']:.2f} (with delta_r = run-out: {r['omega_law_ratio_runout']:.2f}), "
+              f"river {r['river_slope_deg']:.1f} vs far {r['far_slope_deg']:.1f} deg")
+    print(f"{out / 'kinematics.csv'}")
+    return 0
+
+
+def _convergence(args) -> int:
+    from ca_river.experiments.convergence import plan, report, run_convergence
+    from ca_river.running.runner import check_out_dir
+
+    _check_threads(args)
+    out = _experiment_out(args)
+    check_out_dir(out, force=True)
+    result = run_convergence(out, plan(fast=args.fast), threads=args.threads or 1)
+    print(report(result))
+    print(f"{out / 'convergence.csv'}")
+    return 0
+
+
+def _stability(args) -> int:
+    from ca_river.experiments.stability import run_stability
+    from ca_river.running.runner import check_out_dir
+
+    out = _experiment_out(args)
+    check_out_dir(out, force=True)
+    rows = run_stability(out, include_slow=not args.fast)
+    bad = [r["case"] for r in rows if r["outcome"] == "ok" and not (
+        r["finite"] and r["mass_residual_cm3"] == 0 and r["above_rest_cells"] == 0)]
+    print(f"{out / 'stability.csv'}: {len(rows)} cases, {len(bad)} failing" + (f": {', '.join(bad)}" if bad else ""))
+    return 1 if bad else 0
 
 
 def parse_list(text: str, name: str, kind=float) -> tuple:
@@ -239,7 +283,7 @@ def parse_list(text: str, name: str, kind=float) -> tuple:
 def _hele_shaw(args) -> int:
     from ca_river.experiments.hele_shaw_experiment import run_hele_shaw
 
-    out = args.out or Path("runs") / "hele-shaw"
+    out = _experiment_out(args)
     fast = args.fast
     fluxes = parse_list(args.fluxes, "--fluxes") if args.fluxes else ((0.25, 1.0) if fast else (0.125, 0.25, 0.5))
     gaps = parse_list(args.gaps, "--gaps") if args.gaps else ((0.4, 1.2) if fast else (0.4, 0.8, 1.2))
@@ -266,6 +310,14 @@ def _description(kind: str, name: str) -> str:
         return str(read_toml(data.find(kind, name)).get("description", ""))
     except SceneError:
         return "(unreadable)"
+
+
+
+#: The handler of each command, and of each experiment (``ca-river experiment NAME``).
+COMMANDS = {"run": _run, "sweep": _sweep, "scenes": _scenes, "presets": _presets, "keys": _keys,
+            "bench": _bench, "render": _render}
+EXPERIMENTS = {"stability": _stability, "kinematics": _kinematics, "hele-shaw": _hele_shaw,
+               "phase-diagram": _phase_diagram, "convergence": _convergence}
 
 
 if __name__ == "__main__":
