@@ -64,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("scenes", help="list the built-in scenes")
     keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
     keys.add_argument("--markdown", action="store_true", help="as the Markdown table the README carries")
-    sub.add_parser("presets", help="list the rule presets in rules/")
+    sub.add_parser("presets", help="list the rule presets: the model's ablations (rules/)")
     bench = sub.add_parser("bench", help="cell-updates per second against the numpy reference and the memory bandwidth")
     bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the table as JSON rows")
     bench.add_argument("--arch", choices=("cpu", "vulkan", "cuda", "auto"), default="cpu")
@@ -119,6 +119,7 @@ def _scenes(args) -> int:
 def _presets(args) -> int:
     from ca_river import data
 
+    print(f"{'none':16s} The model itself: every rule key at its default (the default preset).")
     for name in data.names("rules"):
         print(f"{name:16s} {_description('rules', name)}")
     return 0

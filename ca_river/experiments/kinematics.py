@@ -1,7 +1,6 @@
 """``ca-river experiment kinematics``: the revolving river measured against the paper's laws.
 
-Grows BCII piles at several fluxes and seeds (and one BCI pile) with the ``river`` rule
-preset, then measures from each run's time series and last snapshot: the direction and
+Grows BCII piles of the model at several fluxes and seeds (and one BCI pile), then measures from each run's time series and last snapshot: the direction and
 number of revolutions after the river settles (the first ``continuous`` stretch), the
 exponents of omega against r and t, the ratio of omega to the mass balance
 2F / (r^2 delta_r tan Phi0) (with the measured delta_r and Phi0), the slope inside the
