@@ -59,6 +59,15 @@ def test_an_existing_sweep_is_refused_and_resume_reruns_only_what_is_missing(swe
     assert after[1]["sim_time_s"] == before[1]["sim_time_s"]  # the rerun point gives the same numbers
 
 
+def test_resume_refuses_a_sweep_file_that_changed(swept, tmp_path):
+    changed = tmp_path / "changed.toml"
+    changed.write_text(SWEEP.replace("[0.3, 0.6]", "[0.3, 0.7]"))
+    before = (swept / "out" / "results.csv").read_text()
+    res = run_cli("sweep", str(changed), "--out", str(swept / "out"), "--resume", "--quiet")
+    assert res.returncode == 2 and "source.flux_cm3_s" in res.stderr and "changed" in res.stderr, res.stderr
+    assert (swept / "out" / "results.csv").read_text() == before      # nothing already written is touched
+
+
 def test_dask_executor_gives_the_same_numbers(swept, tmp_path):
     pytest.importorskip("dask.distributed")
     res = run_cli("sweep", str(swept / "s.toml"), "--out", str(tmp_path / "dask"), "--executor", "dask",

@@ -128,6 +128,22 @@ def _row(sweep: Sweep, point: dict, run_dir: Path) -> dict:
     return row
 
 
+def _check_same_scene(run_dir: Path, scene: dict, point: dict) -> None:
+    """Refuse to resume into a run folder that ran another scene (a sweep file changed since)."""
+    run = RunDir(run_dir)
+    if run.scene_text() is None:
+        return
+    ran = run.scene()
+    for section, keys in scene.items():
+        if not isinstance(keys, dict):
+            continue
+        for key, value in keys.items():
+            if ran.get(section, {}).get(key) != value:
+                raise SceneError(
+                    f"--resume: {run_dir} ran {section}.{key} = {ran.get(section, {}).get(key)!r}, but point {point} "
+                    f"of the sweep has {value!r}: the sweep file changed; use a new --out or --force to start over.")
+
+
 def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, force: bool = False,
               progress: bool = True) -> list[dict]:
@@ -138,6 +154,9 @@ def run_sweep(sweep: Sweep, out: Path, *, executor: str = "local", workers: int 
         raise SceneError(f"--out {out} already holds a sweep; pass --resume to continue it or --force to start over.")
     points = sweep.points
     scenes = [sweep.scene_for(point) for point in points]   # a bad point is refused before anything is written
+    if resume:
+        for index, scene in enumerate(scenes):
+            _check_same_scene(out / "runs" / f"{index:04d}", scene, points[index])
     try:
         (out / "points").mkdir(parents=True, exist_ok=True)
         (out / "runs").mkdir(exist_ok=True)
