@@ -16,37 +16,74 @@ from ca_river import __version__
 from ca_river.errors import SceneError
 
 
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="ca-river", description="Revolving-river sandpile simulator (Taichi cellular automaton).")
-    ap.add_argument("--version", action="version", version=f"ca-river {__version__}")
-    sub = ap.add_subparsers(dest="command", required=True)
+def _scene_list() -> str:
+    """The built-in scenes, one line each (for ``run --help``)."""
+    from ca_river import data
 
-    run = sub.add_parser("run", help="run a scene (default: the built-in BCII scene)")
-    run.add_argument("scene", nargs="?", default="bcii", help="a built-in scene name or a TOML file (default: bcii)")
-    run.add_argument("--out", type=Path, default=None, help="output folder (default: runs/SCENE)")
+    try:
+        return "\n".join(f"  {name:12s} {_description('scenes', name)}" for name in data.names("scenes"))
+    except Exception:   # help must show even where the package data cannot be read
+        return "  (see: ca-river scenes)"
+
+
+def _parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    ap = argparse.ArgumentParser(prog="ca-river", formatter_class=fmt,
+                                 description="Revolving-river sandpile simulator (Taichi cellular automaton).",
+                                 epilog="examples:\n  ca-river run --gif            # the default scene, 60 s, with a GIF\n"
+                                        "  ca-river run river --gif      # the revolving river of the README\n"
+                                        "  ca-river COMMAND --help       # the options of one command")
+    ap.add_argument("-V", "--version", action="version", version=f"ca-river {__version__}")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run a scene (default: the built-in BCII scene)", formatter_class=fmt,
+                         description="Run a scene and write its outputs (scene.toml, summary.json, "
+                                     "timeseries.csv, snapshots/) into --out.",
+                         epilog=f"built-in scenes:\n{_scene_list()}\n\nexamples:\n"
+                                "  ca-river run river --gif\n"
+                                "  ca-river run bci --out runs/cylinder --set source.flux_cm3_s=0.25 --set run.duration_s=120\n"
+                                "  ca-river run --resume runs/cylinder      # continue an interrupted run")
+    run.add_argument("scene", nargs="?", default=None,
+                     help="a built-in scene name (listed below) or a TOML file (default: bcii)")
+    run.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="output folder (default: runs/SCENE)")
     run.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a scene key, e.g. --set source.flux_cm3_s=0.25 (repeatable)")
+                     help="override a scene key, e.g. --set source.flux_cm3_s=0.25 (repeatable; keys: ca-river keys)")
     run.add_argument("--gif", action="store_true", help="render frames/*.png and pile.gif")
-    run.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
-    run.add_argument("--arch", choices=("cpu", "vulkan", "cuda", "auto"), default="cpu", help="Taichi backend (default: cpu)")
+    run.add_argument("--threads", type=int, default=None, metavar="N",
+                     help="CPU threads (default: all cores; more than the cores is clamped to them)")
+    run.add_argument("--arch", choices=("cpu", "vulkan", "cuda", "auto"), default="cpu",
+                     help="Taichi backend (default: cpu; auto: the first of cuda, vulkan, cpu that works)")
     run.add_argument("--force", action="store_true", help="overwrite a complete or unfinished run in --out")
     run.add_argument("--resume", type=Path, default=None, metavar="DIR",
-                     help="continue the unfinished run in DIR from its newest checkpoint")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+                     help="continue the unfinished run in DIR from its newest checkpoint (no SCENE, --set or --out)")
+    run.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
-    sweep = sub.add_parser("sweep", help="run the cartesian product of a sweep file's values, one run folder each")
-    sweep.add_argument("file", type=Path)
-    sweep.add_argument("--out", type=Path, required=True)
-    sweep.add_argument("--executor", choices=("local", "dask"), default="local")
-    sweep.add_argument("--workers", type=int, default=None, help="points run at once (default: one per core)")
+    sweep = sub.add_parser("sweep", help="run the cartesian product of a sweep file's values, one run folder each",
+                           formatter_class=fmt,
+                           description="Run every point of a sweep file (a base scene, fixed overrides and lists "
+                                       "of values) in its own folder OUT/runs/NNNN; OUT/results.csv gains a row "
+                                       "per finished point.",
+                           epilog="example:\n  ca-river sweep experiments/flux.toml --out runs/flux --workers 2")
+    sweep.add_argument("file", type=Path, metavar="FILE",
+                       help="a sweep file (TOML: scene = NAME, [set] fixed keys, [values] lists to sweep)")
+    sweep.add_argument("--out", type=Path, required=True, metavar="DIR",
+                       help="the sweep's folder: runs/NNNN per point and results.csv")
+    sweep.add_argument("--executor", choices=("local", "dask"), default="local",
+                       help="local processes (default) or dask.distributed (pip install '.[cluster]')")
+    sweep.add_argument("--workers", type=int, default=None, metavar="N", help="points run at once (default: one per core)")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing dask scheduler")
     sweep.add_argument("--resume", action="store_true", help="skip finished points, continue unfinished ones")
     sweep.add_argument("--force", action="store_true", help="start an existing sweep folder over")
-    sweep.add_argument("--quiet", action="store_true")
+    sweep.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
-    exp = sub.add_parser("experiment", help="run a named experiment")
-    exp.add_argument("name", choices=tuple(EXPERIMENTS))
-    exp.add_argument("--out", type=Path, default=None, help="output folder (default: runs/NAME)")
+    exp = sub.add_parser("experiment", help="run a named experiment", formatter_class=fmt,
+                         description="Run one of the experiments behind docs/model.md and write its tables and "
+                                     "figures into --out.",
+                         epilog="examples:\n  ca-river experiment stability --fast\n"
+                                "  ca-river experiment kinematics --fluxes 0.5 --seeds 1 --duration 120")
+    exp.add_argument("name", choices=tuple(EXPERIMENTS), help="which experiment")
+    exp.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default: runs/NAME)")
     exp.add_argument("--fast", action="store_true", help="leave out the slowest cases (phase-diagram, hele-shaw: tiny scenes)")
     exp.add_argument("--executor", choices=("local", "dask"), default="local", help="phase-diagram, hele-shaw: the sweep's executor")
     exp.add_argument("--workers", type=int, default=None, help="phase-diagram, hele-shaw, kinematics: runs at once (default: one per core)")
@@ -61,25 +98,44 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument("--threads", type=int, default=None,
                      help="CPU threads of each run (convergence only; default 1, so wall times compare)")
 
-    sub.add_parser("scenes", help="list the built-in scenes")
-    keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning")
+    sub.add_parser("scenes", help="list the built-in scenes", formatter_class=fmt,
+                   epilog="example:\n  ca-river scenes")
+    keys = sub.add_parser("keys", help="list every scene key with its default, unit and meaning", formatter_class=fmt,
+                          epilog="examples:\n  ca-river keys | grep source.\n  ca-river keys --markdown")
     keys.add_argument("--markdown", action="store_true", help="as the Markdown table the README carries")
-    sub.add_parser("presets", help="list the rule presets: the model's ablations (rules/)")
-    bench = sub.add_parser("bench", help="cell-updates per second against the numpy reference and the memory bandwidth")
+    sub.add_parser("presets", help="list the rule presets: the model's ablations (rules/)", formatter_class=fmt,
+                   epilog="example:\n  ca-river presets; ca-river run --set rules.preset=no_memory")
+    bench = sub.add_parser("bench", help="cell-updates per second against the numpy reference and the memory bandwidth",
+                           formatter_class=fmt, epilog="example:\n  ca-river bench --sizes 256,1024 --json bench.json")
     bench.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the table as JSON rows")
-    bench.add_argument("--arch", choices=("cpu", "vulkan", "cuda", "auto"), default="cpu")
-    bench.add_argument("--threads", type=int, default=None)
+    bench.add_argument("--arch", choices=("cpu", "vulkan", "cuda", "auto"), default="cpu",
+                       help="Taichi backend to measure (default: cpu)")
+    bench.add_argument("--threads", type=int, default=None, metavar="N",
+                       help="CPU threads (default: all cores; more than the cores is clamped to them)")
     bench.add_argument("--sizes", default="256,1024,4096,8192", help="lattice sides, comma-separated")
-    render = sub.add_parser("render", help="redraw frames and pile.gif of a run from its snapshots")
-    render.add_argument("run_dir", type=Path)
+    render = sub.add_parser("render", help="redraw frames and pile.gif of a run from its snapshots", formatter_class=fmt,
+                            epilog="example:\n  ca-river render runs/river")
+    render.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                        help="a run folder (it holds snapshots/snap_*.npz); frames/ and pile.gif are written there")
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:            # a plain `ca-river`: the help, not an error
+        parser.print_help()
+        return 0
     try:
-        return _dispatch(args)
+        status = _dispatch(args)
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        # the reader went away (`ca-river keys | head`): stop quietly, as a filter does
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except SceneError as exc:
         print(f"ca-river: error: {exc}", file=sys.stderr)
         return 2
@@ -98,8 +154,17 @@ def _dispatch(args) -> int:
 
 
 def _check_threads(args) -> None:
-    if args.threads is not None and args.threads < 1:
+    """Refuse a thread count below 1; clamp one beyond the machine's cores to them, with a notice
+    (Taichi starts every thread it is given: 100000 of them hang the start for minutes)."""
+    if args.threads is None:
+        return
+    if args.threads < 1:
         raise SceneError(f"--threads must be at least 1, not {args.threads}.")
+    cores = os.cpu_count() or 1
+    if args.threads > cores:
+        print(f"ca-river: notice: --threads {args.threads} is more than this machine's {cores} cores; "
+              f"using {cores}.", file=sys.stderr)
+        args.threads = cores
 
 
 def _experiment_out(args) -> Path:
@@ -151,6 +216,8 @@ def _sweep(args) -> int:
 def _bench(args) -> int:
     from ca_river.experiments.bench import main_bench
 
+    _check_threads(args)
+
     try:
         sizes = tuple(int(x) for x in args.sizes.split(","))
     except ValueError:
@@ -174,12 +241,15 @@ def _run(args) -> int:
     _check_threads(args)
     try:
         if args.resume is not None:
-            if args.sets or args.out:
-                raise SceneError("--resume continues a run as it was: it takes no --set or --out.")
+            if args.scene is not None or args.sets or args.out:
+                given = ", ".join(x for x, on in ((f"the scene {args.scene!r}", args.scene is not None),
+                                                  ("--set", bool(args.sets)), ("--out", args.out is not None)) if on)
+                raise SceneError(f"--resume continues the run in {args.resume} with its own scene.toml: "
+                                 f"it takes no scene, --set or --out (given: {given}).")
             out = args.resume
             summary = resume_run(out, arch=args.arch, threads=args.threads, gif=args.gif, progress=not args.quiet)
         else:
-            scene, name = load_scene(args.scene, args.sets)
+            scene, name = load_scene(args.scene or "bcii", args.sets)
             out = args.out or Path("runs") / name
             summary = run_scene(scene, out, arch=args.arch, threads=args.threads, gif=args.gif,
                                 force=args.force, progress=not args.quiet)

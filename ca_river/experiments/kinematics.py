@@ -44,11 +44,11 @@ def measure_run(run_dir: Path) -> dict:
                    omega_law_ratio_runout=nan,
                    delta_r_cm=nan, river_slope_deg=nan, far_slope_deg=nan, theta_c_deg=nan, onset_radius_cm=nan)
         return row
-    onset = int(np.argmax(continuous))
+    read = river.turns_after_onset(t, r, az, ts["regime"])   # the same reading as summary.json's river block
+    onset = read["onset_index"]
     after = slice(onset, None)
     ok = np.isfinite(az[after])
-    turned = (az[after][ok][-1] - az[after][ok][0]) / 360.0 if ok.sum() > 1 else 0.0
-    direction = int(np.sign(turned))
+    turned, direction = read["signed_turns_after_onset"], read["direction"]
     # omega from the unwrapped azimuth over the settled stretch, in windows of ~10 samples
     tt, aa, rr = t[after][ok], np.radians(az[after][ok]), r[after][ok]
     win = max(5, len(tt) // 8)

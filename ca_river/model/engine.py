@@ -81,9 +81,37 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
             ti.init(arch=archs[arch], **kwargs)
     used = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     if arch in ("vulkan", "cuda") and used != arch:
-        raise RuntimeError(f"--arch {arch} was asked for but Taichi fell back to {used}")
+        from ca_river.errors import SceneError
+
+        others = [a for a in ("cuda", "vulkan") if a != arch and backend_works(a)]
+        raise SceneError(f"--arch {arch}: this machine has no working {BACKEND_NAMES[arch]} device "
+                         f"(backends available here: {', '.join(['cpu'] + others)}); {BACKEND_HELP[arch]}, "
+                         "or run with --arch cpu.")
     _INITIALISED.update(key=key, arch=used)
     return used
+
+
+#: How each GPU backend is named and how a user gets one (the sentence of a missing backend).
+BACKEND_NAMES = {"cuda": "CUDA", "vulkan": "Vulkan"}
+BACKEND_HELP = {"cuda": "CUDA needs an NVIDIA GPU and its driver",
+                "vulkan": "for Vulkan install a driver, e.g. the software one with "
+                          "`apt-get install mesa-vulkan-drivers libvulkan1`"}
+
+
+def backend_works(arch: str, timeout_s: float = 120.0) -> bool:
+    """Whether Taichi starts on ``arch`` without falling back, tried in a child process
+    (a process has one Taichi runtime, and this one's must stay as it is)."""
+    import os
+    import subprocess
+    import sys
+
+    code = (f"import taichi as ti; ti.init(arch=ti.{arch}, log_level=ti.ERROR); "
+            f"raise SystemExit(0 if str(ti.lang.impl.current_cfg().arch).endswith('{arch}') else 1)")
+    try:
+        return subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=timeout_s,
+                              env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON")).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
 
 
 @ti.func

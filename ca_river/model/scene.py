@@ -219,7 +219,7 @@ def parse_set(text: str) -> tuple[str, Any]:
 def read_toml(path: Path, what: str = "scene") -> dict:
     """Read a TOML file; refuse a missing or malformed one in one sentence."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = Path(path).read_text(encoding="utf-8-sig")   # a byte-order mark (Windows editors) is dropped
     except FileNotFoundError:
         raise SceneError(f"{what} file {path} does not exist.") from None
     except (OSError, UnicodeDecodeError) as exc:

@@ -381,6 +381,42 @@ class RiverTracker:
 
 # --------------------------------------------------------------------------- the helicoid
 
+def turns_after_onset(time_s, radius_cm, azimuth_deg, regime) -> dict:
+    """The river as a user reads it, from a pile's time series: when and where it settled,
+    and how far it turned one way since.
+
+    The onset is the first ``continuous`` sample of ``regime`` (the start of the first
+    continuous stretch); the turns after it are the unwrapped azimuth's change from the
+    first to the last flowing sample from the onset on, in turns, and ``direction`` their
+    sense (+1 counter-clockwise, -1 clockwise, 0 none). Before any continuous sample the
+    onset is NaN and there are no turns. (``ca-river experiment kinematics`` and
+    ``summary.json`` both read the river this way.)
+
+    Examples
+    --------
+    >>> t = np.arange(6.0)
+    >>> az = [np.nan, 10.0, 400.0, 370.0, 550.0, 730.0]
+    >>> labels = ["none", "unstable", "unstable", "continuous", "continuous", "intermittent"]
+    >>> d = turns_after_onset(t, t / 2, az, labels)
+    >>> d["onset_time_s"], d["onset_radius_cm"], d["turns_after_onset"], d["direction"]
+    (3.0, 1.5, 1.0, 1)
+    """
+    t = np.asarray(time_s, float)
+    r = np.asarray(radius_cm, float)
+    az = np.asarray(azimuth_deg, float)
+    continuous = np.asarray(regime) == "continuous"
+    if not continuous.any():
+        return {"onset_index": None, "onset_time_s": math.nan, "onset_radius_cm": math.nan,
+                "turns_after_onset": 0.0, "direction": 0, "signed_turns_after_onset": 0.0}
+    onset = int(np.argmax(continuous))
+    after = az[onset:]
+    after = after[np.isfinite(after)]
+    turned = float(after[-1] - after[0]) / 360.0 if after.size > 1 else 0.0
+    return {"onset_index": onset, "onset_time_s": float(t[onset]), "onset_radius_cm": float(r[onset]),
+            "turns_after_onset": abs(turned), "direction": int(np.sign(turned)),
+            "signed_turns_after_onset": turned}
+
+
 def footprint_radius_by_azimuth(static_cm: np.ndarray, dx_cm: float, centre, bins: int = 72,
                                 threshold_cm: float = FOOT_THRESHOLD_CM) -> np.ndarray:
     """Outermost footprint radius in each azimuth sector (cm).

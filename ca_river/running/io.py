@@ -13,12 +13,24 @@ from pathlib import Path
 import numpy as np
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+#: The mode of every output file: what ``open()`` would give (0644 under the usual umask 022),
+#: not the 0600 of a temporary file.
+FILE_MODE = 0o666 & ~_umask()
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to a temporary file beside ``path``, then rename it over ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, FILE_MODE)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -62,15 +74,17 @@ def write_csv(path: Path, columns: list[str], rows: list[dict]) -> None:
 
 
 def _fmt(value):
-    """A cell of a CSV row: floats at full precision, numpy scalars as plain numbers.
+    """A cell of a CSV row: floats to 12 significant digits (no binary noise such as
+    ``0.7000000000000001`` from ``7 * 0.1``; far finer than any measured quantity),
+    numpy scalars as plain numbers.
 
-    >>> _fmt(np.float64(0.1)), _fmt(np.int64(3)), _fmt("bcii")
-    ('0.1', 3, 'bcii')
+    >>> _fmt(np.float64(0.1)), _fmt(7 * 0.1), _fmt(np.int64(3)), _fmt("bcii"), _fmt(float("nan"))
+    ('0.1', '0.7', 3, 'bcii', 'nan')
     """
     if isinstance(value, np.generic):   # a numpy scalar's repr is "np.float64(...)", not a number
         value = value.item()
     if isinstance(value, float):
-        return repr(value)
+        return repr(float(f"{value:.12g}")) if math.isfinite(value) else repr(value)
     return value
 
 

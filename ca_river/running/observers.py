@@ -40,6 +40,8 @@ RIVER_COLUMNS = ["river_azimuth_deg", "omega_rad_s", "river_share", "foot_flux_c
                  "helicoid_jump_cm", "helicoid_jump_azimuth_deg", "front_radius_cm", "front_azimuth_deg"]
 #: Written after RIVER_COLUMNS: the stop-up front's uphill speed (from the front radii so far) and the regime.
 DERIVED_COLUMNS = ["stopup_front_cm_s", "regime"]
+#: The regime of a sample with no pile yet (nothing on the lattice): neither of regimes.LABELS.
+NO_PILE = "none"
 #: Columns of a Hele-Shaw cell (boundary.kind = hele_shaw), where radius_cm is the heap's length on the base.
 HELE_SHAW_COLUMNS = ["foot_x_cm", "flow_reach_cm", "stopup_front"]
 
@@ -150,22 +152,32 @@ class RiverObserver(Observer):
                 "front_radius_cm": front_r, "front_azimuth_deg": front_az}
 
     def labels(self, rows: list[dict]) -> tuple[list[str], np.ndarray]:
-        """The regime label and stop-up speed of every row (:func:`ca_river.observe.regimes.label_history`)."""
+        """The regime label and stop-up speed of every row (:func:`ca_river.observe.regimes.label_history`);
+        a row with no pile yet (nothing on the lattice, e.g. t = 0) is labelled ``none``."""
         series = _series(rows, ("time_s", "radius_cm", "foot_flux_cm3", "river_azimuth_deg", "river_share",
                                 "front_radius_cm", "front_azimuth_deg"))
-        return regimes.label_history(series, self.scene)
+        labels, speeds = regimes.label_history(series, self.scene)
+        labels = [NO_PILE if row["mass_cm3"] <= 0 else lab for row, lab in zip(rows, labels)]
+        return labels, speeds
 
     def derive(self, rows: list[dict]) -> dict[str, list]:
         labels, speeds = self.labels(rows)
         return {"stopup_front_cm_s": [float(v) for v in speeds], "regime": labels}
 
     def summary(self, rows: list[dict]) -> dict:
+        """The ``river`` block: the onset (first ``continuous`` sample of the regime column),
+        the turns one way after it and their direction (:func:`ca_river.observe.river.turns_after_onset`,
+        the reading of ``experiment kinematics``), the net turns of the whole run (wander before
+        the onset included), and the regime's shares and transition radii."""
         labels, _ = self.labels(rows)
-        radii = regimes.transition_radii([r["time_s"] for r in rows], [r["radius_cm"] for r in rows],
-                                         labels, window_s=self.scene["observe"]["river_window_s"] / 2)
-        return {"river": {"revolutions": self.tracker.revolutions, "direction": self.tracker.direction,
+        times, radius = [r["time_s"] for r in rows], [r["radius_cm"] for r in rows]
+        radii = regimes.transition_radii(times, radius, labels, window_s=self.scene["observe"]["river_window_s"] / 2)
+        read = river.turns_after_onset(times, radius, [r["river_azimuth_deg"] for r in rows], labels)
+        return {"river": {"onset_time_s": read["onset_time_s"], "onset_radius_cm": read["onset_radius_cm"],
+                          "turns_after_onset": read["turns_after_onset"], "direction": read["direction"],
+                          "net_turns": self.tracker.revolutions,
                           "flowing_samples": self.tracker.n_flowing,
-                          "regime_shares": {lab: labels.count(lab) / len(labels) for lab in regimes.LABELS},
+                          "regime_shares": {lab: labels.count(lab) / len(labels) for lab in (NO_PILE,) + regimes.LABELS},
                           **{f"{k}_cm": v for k, v in radii.items()}}}
 
     def checkpoint(self) -> dict[str, np.ndarray]:

@@ -6,12 +6,14 @@ Rendered headless (matplotlib's Agg backend) from the run's ``snapshots/``, so
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from ca_river.errors import SceneError
-from ca_river.running.io import read_npz
+from ca_river.running.io import FILE_MODE, read_npz
 from ca_river.running.rundir import RunDir
 
 #: A cell is drawn as flowing when its rolling layer is thicker than this (cm), a tenth of a grain.
@@ -28,17 +30,31 @@ def hillshade(height: np.ndarray, dx_cm: float, azimuth_deg: float = 315.0, alti
     return np.clip(shade, 0.0, 1.0)
 
 
-def render_frame(snapshot: dict, path: Path) -> None:
-    """Draw one snapshot (``static_cm``, ``mobile_cm``, ``time_s``, ``dx_cm``) to a PNG."""
+#: Resolution of the frames (dots per inch): sharp on a slide.
+DPI = 150
+
+
+def render_frame(snapshot: dict, path: Path, height_max_cm: float | None = None,
+                 mobile_max_cm: float | None = None) -> None:
+    """Draw one snapshot (``static_cm``, ``mobile_cm``, ``time_s``, ``dx_cm``) to a PNG.
+
+    ``height_max_cm`` fixes the side profile's height axis and ``mobile_max_cm`` the colour
+    scale of the rolling layer, so that the frames of one run share them (default: this
+    snapshot's own maxima).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     static = snapshot["static_cm"].astype(float)
     mobile = snapshot["mobile_cm"].astype(float)
     dx = float(snapshot["dx_cm"])
     n_i, n_j = static.shape
+    top_h = height_max_cm if height_max_cm is not None else max(float((static + mobile).max()) * 1.1, 0.5)
+    m_max = mobile_max_cm if mobile_max_cm is not None else max(float(mobile.max()), 1e-3)
+    legend = [Patch(color="tan", label="static sand"), Patch(color="orangered", label="rolling grains")]
     if n_j * 8 <= n_i:
         # a Hele-Shaw cell: what the camera sees through the front plate, x from the side wall
         fig, ax = plt.subplots(figsize=(7, 3.2))
@@ -46,58 +62,109 @@ def render_frame(snapshot: dict, path: Path) -> None:
         ax.fill_between(x, 0, static[:, 0], color="tan", lw=0, step="mid")
         ax.fill_between(x, static[:, 0], static[:, 0] + mobile[:, 0], color="orangered", lw=0, step="mid")
         ax.set_xlim(0, n_i * dx)
-        ax.set_ylim(0, max(float(static.max()) * 1.1, 0.5))
+        ax.set_ylim(0, top_h)
         ax.set_aspect("equal")
         ax.set_xlabel("distance from the side wall x (cm)")
         ax.set_ylabel("h (cm)")
-        ax.set_title(f"t = {float(snapshot['time_s']):.1f} s, front plate (orange: flowing grains)", fontsize=9)
+        ax.legend(handles=legend, loc="upper right", fontsize=7, frameon=False)
+        ax.set_title(f"t = {float(snapshot['time_s']):.1f} s, front plate", fontsize=9)
         fig.tight_layout()
-        fig.savefig(path, dpi=80)
+        fig.savefig(path, dpi=DPI)
         plt.close(fig)
         return
     extent = [-(n_j * dx) / 2, (n_j * dx) / 2, -(n_i * dx) / 2, (n_i * dx) / 2]
     fig, (top, side) = plt.subplots(2, 1, figsize=(5, 6.4), gridspec_kw={"height_ratios": [3.2, 1]})
     top.imshow(hillshade(static + mobile, dx).T, cmap="gray", origin="lower", extent=extent, vmin=0, vmax=1)
     flowing = np.ma.masked_less_equal(mobile, FLOWING_CM).T
-    top.imshow(flowing, cmap="autumn_r", origin="lower", extent=extent, alpha=0.85,
-               vmin=0, vmax=max(float(mobile.max()), 1e-3))
+    im = top.imshow(flowing, cmap="autumn_r", origin="lower", extent=extent, alpha=0.85, vmin=0, vmax=m_max)
+    bar = fig.colorbar(im, ax=top, fraction=0.046, pad=0.03)
+    bar.set_label("rolling layer (cm): yellow thin, red thick", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
     top.set_xlabel("x (cm)")
     top.set_ylabel("y (cm)")
-    top.set_title(f"t = {float(snapshot['time_s']):.1f} s   (orange: flowing grains)")
+    top.set_title(f"t = {float(snapshot['time_s']):.1f} s   (grey: static pile, shaded)", fontsize=10)
     x = (np.arange(n_i) - (n_i - 1) / 2) * dx
     mid = n_j // 2
     side.fill_between(x, 0, static[:, mid], color="tan", lw=0)
     side.fill_between(x, static[:, mid], static[:, mid] + mobile[:, mid], color="orangered", lw=0)
     side.set_xlim(x[0], x[-1])
-    side.set_ylim(0, max(float(static.max()) * 1.1, 0.5))
+    side.set_ylim(0, top_h)
     side.set_xlabel("x (cm), section through the centre")
     side.set_ylabel("h (cm)")
+    side.legend(handles=legend, loc="upper right", fontsize=7, frameon=False)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
 
-def render_run(run_dir: Path, fps: float = 8.0) -> Path:
+def distinct_snapshots(times_s) -> list[int]:
+    """Indices of the snapshots a GIF shows: all but one that comes less than half the usual
+    interval after the one before (the run's final step, a few steps after the last regular
+    snapshot), which replaces that one.
+
+    >>> distinct_snapshots([0.0, 5.0, 10.0, 10.002])
+    [0, 1, 3]
+    >>> distinct_snapshots([0.0, 5.0, 10.0])
+    [0, 1, 2]
+    """
+    t = np.asarray(times_s, float)
+    if t.size < 3:
+        return list(range(t.size))
+    gap = float(np.median(np.diff(t)))
+    keep = [0]
+    for k in range(1, t.size):
+        if t[k] - t[keep[-1]] < 0.5 * gap:
+            keep[-1] = k
+        else:
+            keep.append(k)
+    return keep
+
+
+def frame_ms(fps: float) -> int:
+    """The time each GIF frame is shown (ms) at ``fps`` frames a second: a whole number of
+    hundredths of a second, the unit a GIF stores (pillow's writer takes milliseconds).
+
+    >>> frame_ms(8.0), frame_ms(10.0)
+    (120, 100)
+    """
+    return 10 * max(1, round(100.0 / fps))
+
+
+def render_run(run_dir: Path, fps: float = 8.0, progress: bool = False) -> Path:
     """Redraw ``frames/*.png`` and ``pile.gif`` of a run folder from its snapshots.
 
+    Every frame is shown 1/fps seconds (the GIF stores the delay, so every viewer plays it
+    at that speed) and the GIF loops; the frames share the height axis and the colour
+    scale of the whole run. With ``progress`` a bar (tqdm) counts the frames on stderr.
     Returns the GIF's path.
     """
-    import imageio.v2 as imageio
+    import imageio.v3 as iio
+    from tqdm import tqdm
 
     run = RunDir(run_dir)
     snaps = run.snapshots()
     if not snaps:
         raise SceneError(f"{run.path} has no {RunDir.SNAPSHOTS}/snap_*.npz to render.")
     run.frames_dir.mkdir(exist_ok=True)
+    data = [read_npz(snap) for snap in snaps]
+    height = max(float((d["static_cm"].astype(float) + d["mobile_cm"]).max()) for d in data)
+    mobile = max(float(d["mobile_cm"].max()) for d in data)
+    height_max, mobile_max = max(height * 1.1, 0.5), max(mobile, 1e-3)
+    keep = distinct_snapshots([float(d["time_s"]) for d in data])
     images = []
-    for snap in snaps:
-        png = run.frame_path(snap)
-        render_frame(read_npz(snap), png)
-        images.append(imageio.imread(png))
+    tty = sys.stderr.isatty()
+    if progress and not tty:
+        print(f"ca-river: rendering {len(keep)} frames and pile.gif", file=sys.stderr, flush=True)
+    for k in tqdm(keep, desc="ca-river: rendering pile.gif", unit=" frames", disable=not (progress and tty),
+                  leave=True, mininterval=1.0):
+        png = run.frame_path(snaps[k])
+        render_frame(data[k], png, height_max, mobile_max)
+        images.append(iio.imread(png)[..., :3])
     shape = images[0].shape
     images = [im for im in images if im.shape == shape]
     gif = run.gif_path
     tmp = gif.with_name(f".{gif.name}.tmp")
-    imageio.mimsave(tmp, images, format="GIF", duration=1.0 / fps, loop=0)
+    iio.imwrite(tmp, np.stack(images), extension=".gif", duration=frame_ms(fps), loop=0)
+    os.chmod(tmp, FILE_MODE)
     tmp.replace(gif)
     return gif

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import shutil
 import signal
 import sys
@@ -37,6 +39,8 @@ def check_out_dir(out: Path, force: bool = False, resume: bool = False) -> None:
     run = RunDir(out)
     status = run.status()
     if resume:
+        if not out.exists():
+            raise SceneError(f"--resume {out}: no such folder.")
         if not run.has_checkpoint():
             raise SceneError(f"--resume {out}: there is no {RunDir.CHECKPOINT} to continue from.")
         if status == "complete":
@@ -67,35 +71,76 @@ def check_disk_space(out: Path, need_bytes: int) -> None:
 
 
 class Progress:
-    """A one-line progress bar on stderr: simulated time, share done, time left."""
+    """Progress of a run on stderr, drawn by tqdm: simulated seconds done of the total, the
+    wall time, the rate and the time left.
 
-    def __init__(self, total_s: float, enabled: bool = True, stream=None):
-        self.total = total_s
-        self.enabled = enabled
+    The rate and the time left count from the first :meth:`update`, that is after the first
+    chunk of steps, which holds the step's compile (the warm-up), and only the simulated
+    time this process ran (a resumed run starts at its checkpoint's time). On a terminal the
+    bar redraws in place; off one (a log file, a pipe) a plain line is written every
+    ``every_s`` wall seconds and at the end. :meth:`stage` writes a line of its own (the
+    compile, the outputs, the GIF) and :meth:`close` ends the bar's line, so a message after
+    it (Ctrl-C) starts on a line of its own.
+    """
+
+    def __init__(self, total_s: float, enabled: bool = True, stream=None, every_s: float = 5.0):
+        self.total = float(total_s)
+        self.enabled = enabled and self.total > 0
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.start = time.perf_counter()
-        self.last_decile = -1
+        self.every_s = every_s
+        self.bar = None            # the tqdm bar on a terminal, from the first update
+        self.start = None          # wall clock and simulated time of the first update
+        self.start_sim = 0.0
+        self.last_line = -math.inf
+        self.last_sim = None
+
+    def stage(self, text: str) -> None:
+        """One line naming what the run does now (the bar's line, if any, is ended first)."""
+        if not self.enabled:
+            return
+        self.close()
+        self.stream.write(f"ca-river: {text}\n")
+        self.stream.flush()
 
     def update(self, sim_s: float) -> None:
-        if not self.enabled or self.total <= 0:
+        if not self.enabled:
             return
-        frac = min(sim_s / self.total, 1.0)
-        elapsed = time.perf_counter() - self.start
-        left = elapsed / frac - elapsed if frac > 0 else float("nan")
-        bar = "#" * int(frac * 30)
-        line = f"t = {sim_s:8.2f} / {self.total:g} s [{bar:<30}] {frac * 100:5.1f} %  wall {elapsed:6.1f} s, left ~{left:6.1f} s"
-        if self.tty:
-            self.stream.write("\r" + line)
-            if frac >= 1.0:
-                self.stream.write("\n")
-            self.stream.flush()
-        else:
-            decile = int(frac * 10)
-            if decile != self.last_decile:
-                self.last_decile = decile
-                self.stream.write(line + "\n")
-                self.stream.flush()
+        sim_s = min(float(sim_s), self.total)
+        now = time.perf_counter()
+        self.last_sim = sim_s
+        if self.start is None:            # the warm-up is over: rates count from here
+            self.start, self.start_sim = now, sim_s
+            if self.tty:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=self.total, initial=sim_s, file=self.stream, unit=" sim s",
+                                dynamic_ncols=True, mininterval=0.5, leave=True,
+                                bar_format="t = {n:.1f} / {total:.1f} s |{bar}| {percentage:3.0f} % "
+                                           "[wall {elapsed}, left ~{remaining}, {rate_fmt}]")
+            else:
+                self._line(now, sim_s)
+            return
+        if self.bar is not None:
+            self.bar.update(sim_s - self.bar.n)
+        elif now - self.last_line >= self.every_s or sim_s >= self.total:
+            self._line(now, sim_s)
+
+    def _line(self, now: float, sim_s: float) -> None:
+        from tqdm import tqdm
+
+        self.last_line = now
+        meter = tqdm.format_meter(sim_s, self.total, now - self.start, unit=" sim s", initial=self.start_sim,
+                                  bar_format="t = {n:.1f} / {total:.1f} s, {percentage:3.0f} % "
+                                             "[wall {elapsed}, left ~{remaining}, {rate_fmt}]")
+        self.stream.write(meter + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End the bar's line (idempotent)."""
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 #: Exit status for each signal that stops a run at a step boundary.
@@ -196,6 +241,16 @@ class _Run:
         self.observers = observers_for(scene, params)
         self.columns = [c for obs in self.observers for c in obs.columns]
         self.progress = Progress(self.total_steps * dt, enabled=progress)
+        on_cpu = self.arch_used in ("x64", "arm64")
+        where = f"the CPU, {self.threads_used()} threads" if on_cpu else self.arch_used
+        self.progress.stage(f"{run['duration_s']:g} s to simulate in {self.total_steps} steps of {dt * 1e3:.3g} ms "
+                            f"on {where}; the first steps compile the kernels")
+
+    def threads_used(self) -> int:
+        """The CPU threads Taichi runs with (its default is every core)."""
+        import taichi as ti
+
+        return int(self.threads or ti.lang.impl.current_cfg().cpu_max_num_threads or os.cpu_count() or 1)
 
     # -- checkpoints --------------------------------------------------------------
     def checkpoint(self) -> None:
@@ -256,7 +311,7 @@ class _Run:
         if self.step == 0:
             self.record()
             self.checkpoint()
-        with _StopFlag() as stop:
+        with _StopFlag() as stop, contextlib.closing(self.progress):
             while self.step < self.total_steps:
                 nxt = min(self.total_steps, *((self.step // n + 1) * n for n in
                                               (self.sample_steps, self.snap_steps, self.ckpt_steps)))
@@ -270,6 +325,7 @@ class _Run:
                     self.checkpoint()
                     write_json(self.folder.summary_path, self.summary("interrupted"))
                     raise RunInterrupted(SIGNAL_EXIT[stop.signum])
+        self.progress.stage("writing timeseries.csv and summary.json")
         self.write_timeseries()
         summary = self.summary("complete")
         for obs in self.observers:
@@ -277,7 +333,7 @@ class _Run:
         if self.gif:
             from ca_river.running.render import render_run
 
-            summary["gif"] = str(render_run(self.out))
+            summary["gif"] = str(render_run(self.out, progress=self.progress.enabled))
         write_json(self.folder.summary_path, summary)
         self.folder.checkpoint_path.unlink(missing_ok=True)
         return summary
@@ -323,7 +379,7 @@ class _Run:
             "status": status,
             "arch": "cpu" if self.arch_used in ("x64", "arm64") else self.arch_used,
             "arch_detail": self.arch_used,
-            "threads": self.threads or 0,
+            "threads": self.threads_used(),
             "seed": self.scene["run"]["seed"],
             "steps": self.step,
             "sim_time_s": self.step * p.dt_s,

@@ -43,7 +43,7 @@ from ca_river.running.rundir import RunDir
 from ca_river.model.scene import _toml_value, check_value, dumps_scene, load_scene, read_toml
 
 #: Numbers of a run's summary.json copied into results.csv.
-HEADLINE = ["status", "steps", "sim_time_s", "wall_s", "radius_cm", "mass_residual_cm3", "river_revolutions",
+HEADLINE = ["status", "steps", "sim_time_s", "wall_s", "radius_cm", "mass_residual_cm3", "river_turns_after_onset",
             "river_direction", "x_ci_cm"]
 MAX_POINTS = 100_000
 
@@ -123,7 +123,7 @@ def _row(sweep: Sweep, point: dict, run_dir: Path) -> dict:
     row.update(status=s.get("status", "failed"), steps=s.get("steps", ""), sim_time_s=s.get("sim_time_s", ""),
                wall_s=s.get("wall_s", ""), radius_cm=s.get("final", {}).get("radius_cm", ""),
                mass_residual_cm3=s.get("mass", {}).get("residual_cm3", ""),
-               river_revolutions=river.get("revolutions", ""), river_direction=river.get("direction", ""),
+               river_turns_after_onset=river.get("turns_after_onset", ""), river_direction=river.get("direction", ""),
                x_ci_cm=s.get("hele_shaw", {}).get("x_ci_cm", ""))
     return row
 
