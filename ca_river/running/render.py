@@ -46,6 +46,7 @@ def render_frame(snapshot: dict, path: Path, height_max_cm: float | None = None,
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import PowerNorm
     from matplotlib.patches import Patch
 
     static = snapshot["static_cm"].astype(float)
@@ -76,9 +77,11 @@ def render_frame(snapshot: dict, path: Path, height_max_cm: float | None = None,
     fig, (top, side) = plt.subplots(2, 1, figsize=(5, 6.4), gridspec_kw={"height_ratios": [3.2, 1]})
     top.imshow(hillshade(static + mobile, dx).T, cmap="gray", origin="lower", extent=extent, vmin=0, vmax=1)
     flowing = np.ma.masked_less_equal(mobile, FLOWING_CM).T
-    im = top.imshow(flowing, cmap="autumn_r", origin="lower", extent=extent, alpha=0.85, vmin=0, vmax=m_max)
+    # a square-root scale: the jet's impact is far thicker than the river, which would all be yellow
+    im = top.imshow(flowing, cmap="autumn_r", origin="lower", extent=extent, alpha=0.85,
+                    norm=PowerNorm(0.5, vmin=0.0, vmax=m_max))
     bar = fig.colorbar(im, ax=top, fraction=0.046, pad=0.03)
-    bar.set_label("rolling layer (cm): yellow thin, red thick", fontsize=8)
+    bar.set_label("rolling layer (cm, square-root scale)", fontsize=8)
     bar.ax.tick_params(labelsize=7)
     top.set_xlabel("x (cm)")
     top.set_ylabel("y (cm)")
