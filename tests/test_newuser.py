@@ -157,3 +157,22 @@ def test_progress_counts_from_after_the_compile_and_writes_lines_off_a_terminal(
     assert "t = 11.0 / 100.0 s" in lines[1] and "left ~01:29" in lines[1]
     bar.stage("rendering")
     assert stream.getvalue().endswith("ca-river: rendering\n")
+
+
+def test_progress_on_a_terminal_ends_its_line_before_a_message():
+    from ca_river.running import runner
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+        def fileno(self):        # no size known (a fresh pseudo-terminal reports 0 x 0)
+            raise OSError
+
+    stream = Terminal()
+    bar = runner.Progress(100.0, stream=stream)
+    bar.update(1.0)
+    bar.update(40.0)
+    bar.close()                  # as the run does before "ca-river: interrupted; ..."
+    text = stream.getvalue()
+    assert "t = 40.0 / 100.0 s" in text and text.endswith("\n")

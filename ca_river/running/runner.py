@@ -115,7 +115,7 @@ class Progress:
                 from tqdm import tqdm
 
                 self.bar = tqdm(total=self.total, initial=sim_s, file=self.stream, unit=" sim s",
-                                dynamic_ncols=True, mininterval=0.5, leave=True,
+                                ncols=self._columns(), nrows=50, mininterval=0.5, leave=True,
                                 bar_format="t = {n:.1f} / {total:.1f} s |{bar}| {percentage:3.0f} % "
                                            "[wall {elapsed}, left ~{remaining}, {rate_fmt}]")
             else:
@@ -125,6 +125,13 @@ class Progress:
             self.bar.update(sim_s - self.bar.n)
         elif now - self.last_line >= self.every_s or sim_s >= self.total:
             self._line(now, sim_s)
+
+    def _columns(self) -> int:
+        """The terminal's width (100 where it reports none, e.g. a fresh pseudo-terminal)."""
+        try:
+            return os.get_terminal_size(self.stream.fileno()).columns or 100
+        except (OSError, AttributeError, ValueError):
+            return 100
 
     def _line(self, now: float, sim_s: float) -> None:
         from tqdm import tqdm
