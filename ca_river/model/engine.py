@@ -288,7 +288,8 @@ class Engine:
             elif mc > 0:
                 slow = self._is_slow(i, j)
                 thick = ti_is_thick(self.p, mc)
-                if slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick):
+                at_rest = self.vel_x[i, j] == 0 and self.vel_y[i, j] == 0
+                if slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick, at_rest):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
                     h_new = hc + dep
                     m_new = mc - dep

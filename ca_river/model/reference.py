@@ -194,7 +194,8 @@ class ReferenceStepper:
         slow = self.vel_x * self.vel_x + self.vel_y * self.vel_y <= p.stop_speed * p.stop_speed
         landed = (self.flight <= 0) if self.use_flight else True
         thick = settling.is_thick(p, m)
-        stop = layer & slow & landed & settling.settles(p, m, surface, steepest, rest, thick)
+        at_rest = (self.vel_x == 0) & (self.vel_y == 0)
+        stop = layer & slow & landed & settling.settles(p, m, surface, steepest, rest, thick, at_rest)
         dep = settling.deposit(m, capacity)
         h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
         if p.erosion_q16 > 0:

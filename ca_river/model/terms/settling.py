@@ -9,9 +9,12 @@ A rolling layer of m quanta, slower than ``material.stop_speed_cm_s`` and not in
 - ``rules.thin_layer``: s < tan Phi0 and m < h_stop(s) = c (tan Phi0 - s) / (s - tan Phi1)
   (Pouliquen's thin-layer law, c = ``material.h_stop_cm``), cross-multiplied to stay exact.
 
-With ``rules.thick_cm`` a layer thicker than it settles only below Phi1: static friction
-and the thin-layer law hold thin layers only (a river's thick core keeps flowing between
-Phi1 and Phi0: the hysteresis that keeps a river open).
+With ``rules.thick_cm`` a layer thicker than it settles only below Phi1 while it still
+moves: static friction and the thin-layer law hold thin layers only (a river's slow, thick
+core keeps flowing between Phi1 and Phi0: the hysteresis that keeps a river open). A thick
+layer that has come to a full stop (v = 0) is held by static friction like a thin one;
+without that, thick layers stopped by friction on slopes between Phi1 and Phi0 stayed
+mobile at zero speed for ever (session 4: 71 cells of a 3 cm pile, 3 s after the pour).
 
 A settling layer deposits min(m, max(capacity, 0)): never so much that the bed becomes
 steeper than its own Phi0.
@@ -31,11 +34,11 @@ def ti_is_thick(p: ti.template(), mc):
 
 
 @ti.func
-def ti_settles(p: ti.template(), mc, surface, steepest, rest, thick):
-    """Whether a slow, landed layer of ``mc`` quanta settles."""
+def ti_settles(p: ti.template(), mc, surface, steepest, rest, thick, at_rest):
+    """Whether a slow, landed layer of ``mc`` quanta settles (``at_rest``: its velocity is 0)."""
     stop = surface < ti.i64(p.stop_slope)
     if ti.static(p.rest_static):
-        if ti.min(surface, steepest) <= rest and not thick:
+        if ti.min(surface, steepest) <= rest and (at_rest or not thick):
             stop = True
     if ti.static(p.thin_layer):
         if not stop and surface < rest and not thick:
@@ -52,11 +55,11 @@ def is_thick(p, m):
     return m > p.thick_quanta if p.thick_quanta > 0 else np.zeros(m.shape, dtype=bool)
 
 
-def settles(p, m, surface, steepest, rest, thick):
+def settles(p, m, surface, steepest, rest, thick, at_rest):
     """:func:`ti_settles` for every cell."""
     stop = surface < p.stop_slope
     if p.rest_static:
-        stop = stop | ((np.minimum(surface, steepest) <= rest) & ~thick)
+        stop = stop | ((np.minimum(surface, steepest) <= rest) & (at_rest | ~thick))
     if p.thin_layer:
         thin = ~stop & (surface < rest) & ~thick
         stop = np.where(thin, m * (surface - p.stop_slope) < p.h_stop_quanta * (rest - surface), stop)
