@@ -12,7 +12,11 @@ The speed is then kept in [0, vmax] (vmax: the speed whose Coulomb run-out on th
 ``material.runout_cm``; it sets the time step, and each cell-step where it binds is
 counted), and a layer whose free surface is steeper than its Phi0 rolls at least at
 ``material.stop_speed_cm_s``: no static friction holds it (gravity's excess there can be
-below one velocity unit per step).
+below one velocity unit per step). That floor is itself capped at vmax: a layer never
+moves more than ``numerics.courant`` <= 1 cells a step, so its shares never add up to
+more than the layer (issue 15: with ``material.runout_cm`` = 0.001, vmax = 1.1 cm/s is
+below stop_speed = 4.4 cm/s, the floor was 1.95 cells a step, and cells sent up to twice
+what they held: negative rolling layers).
 """
 
 
@@ -58,8 +62,9 @@ def ti_bounded(p: ti.template(), speed, surface, rest):
     """(speed within [0, vmax] and rolling where the surface is steeper than Phi0, capped?)."""
     capped = speed > ti.i64(p.vmax)
     s = ti.min(ti.max(speed, ti.i64(0)), ti.i64(p.vmax))
-    if surface > rest and s < ti.i64(p.stop_speed):
-        s = ti.i64(p.stop_speed)
+    floor = ti.min(ti.i64(p.stop_speed), ti.i64(p.vmax))
+    if surface > rest and s < floor:
+        s = floor
     return s, capped
 
 
@@ -67,4 +72,5 @@ def bounded(p, speed, surface, rest):
     """:func:`ti_bounded` for every cell."""
     capped = speed > p.vmax
     s = np.minimum(np.maximum(speed, 0), p.vmax)
-    return np.where((surface > rest) & (s < p.stop_speed), p.stop_speed, s), capped
+    floor = min(p.stop_speed, p.vmax)
+    return np.where((surface > rest) & (s < floor), floor, s), capped
