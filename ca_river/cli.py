@@ -169,6 +169,7 @@ def _render(args) -> int:
 
 def _run(args) -> int:
     from ca_river.model.scene import load_scene
+    from ca_river.running.invariants import InvariantViolation
     from ca_river.running.runner import RunInterrupted, resume_run, run_scene
 
     _check_threads(args)
@@ -186,6 +187,9 @@ def _run(args) -> int:
     except RunInterrupted as stop:
         print(f"ca-river: interrupted; checkpoint written, continue with: ca-river run --resume {out}", file=sys.stderr)
         return stop.exit_status
+    except InvariantViolation as bad:
+        print(f"ca-river: run failed: {bad.message} (checkpoint and summary.json in {out})", file=sys.stderr)
+        return bad.exit_status
     except OSError as exc:
         raise SceneError(f"writing to {out} failed: {exc.strerror or exc}; the last checkpoint is intact.") from None
     except RuntimeError as exc:

@@ -312,6 +312,58 @@ def _check_consistency(scene: dict) -> None:
             f"too small to count a pile up to {tallest_cm:.3g} cm tall in 32-bit integers; use fewer quanta per cell.")
     if not hele_shaw and (abs(src["x_cm"]) > half or abs(src["y_cm"]) > half):
         raise SceneError(f"the impact point ({src['x_cm']:g}, {src['y_cm']:g}) cm lies off the lattice (half-size {half:g} cm).")
+    _check_resolvable(scene)
+
+
+#: Cells across the poured pile's radius the flank needs (issue 15: 4.7 cells gave a 33.3 deg flank at
+#: Phi0 = 36.5, 3.1 cells 1 deg, 1.6 cells (dx 1.5) 17.8 deg); cells up to COARSE_DX_CM are always accepted.
+MIN_PILE_CELLS = 4
+COARSE_DX_CM = 0.2
+GRAVITY_CM_S2 = 981.0
+
+
+def _round_up(x: float) -> float:
+    """x rounded up to two significant digits (a bound the user can type and that passes)."""
+    scale = 10 ** (math.floor(math.log10(x)) - 1)
+    return math.ceil(x / scale - 1e-9) * scale
+
+
+def _round_down(x: float) -> float:
+    scale = 10 ** (math.floor(math.log10(x)) - 1)
+    return math.floor(x / scale + 1e-9) * scale
+
+
+def _check_resolvable(scene: dict) -> None:
+    """Refuse scenes the model cannot get right (issue 15): a run-out whose top speed is below the
+    stop speed, a cell far bigger than the pile the scene pours."""
+    mat, lat, src, bnd = scene["material"], scene["lattice"], scene["source"], scene["boundary"]
+    mu = math.tan(math.radians(mat["stop_angle_deg"]))
+    vmax = math.sqrt(2.0 * GRAVITY_CM_S2 * mu * mat["runout_cm"])
+    if mat["stop_speed_cm_s"] > vmax:
+        need = mat["stop_speed_cm_s"] ** 2 / (2.0 * GRAVITY_CM_S2 * mu)
+        raise SceneError(
+            f"material.runout_cm = {mat['runout_cm']:g} gives flowing grains a top speed of {vmax:.3g} cm/s, below "
+            f"material.stop_speed_cm_s = {mat['stop_speed_cm_s']:g} (a run-out shorter than about one grain), so every "
+            f"moving grain would count as stopped and the flank cannot form; use material.runout_cm >= {_round_up(need):g} "
+            f"(0.4 is the default) or a smaller material.stop_speed_cm_s.")
+    salt = min(mat["restitution"] * math.sqrt(2.0 * GRAVITY_CM_S2 * src["drop_height_cm"]), vmax)
+    if scene["rules"]["saltation"] and mat["saltation_cm"] > 0 and salt > 0:
+        dt = scene["numerics"]["courant"] * lat["dx_cm"] / vmax
+        if mat["saltation_cm"] / salt / dt > 2**30:    # the flight counter is i32 steps
+            raise SceneError(
+                f"source.drop_height_cm = {src['drop_height_cm']:g} with material.restitution = {mat['restitution']:g} "
+                f"launches grains at {salt:.3g} cm/s, so saltating material.saltation_cm = {mat['saltation_cm']:g} would "
+                f"take more than 2^30 steps; use a larger drop height or material.saltation_cm = 0.")
+    if bnd["kind"] == "hele_shaw" or src["flux_cm3_s"] <= 0 or lat["dx_cm"] <= COARSE_DX_CM:
+        return
+    poured = src["flux_cm3_s"] * min(scene["run"]["duration_s"], src["pour_s"])
+    radius = (3.0 * poured / (math.pi * math.tan(math.radians(mat["rest_angle_deg"])))) ** (1.0 / 3.0)
+    radius = min(radius, lat["size_cm"] / 2.0)
+    if radius < MIN_PILE_CELLS * lat["dx_cm"]:
+        raise SceneError(
+            f"lattice.dx_cm = {lat['dx_cm']:g} is too coarse for the pile this scene pours (radius about {radius:.2g} cm, "
+            f"{radius / lat['dx_cm']:.2g} cells): its flank needs at least {MIN_PILE_CELLS} cells across the radius; use "
+            f"lattice.dx_cm <= {_round_down(max(radius / MIN_PILE_CELLS, COARSE_DX_CM)):g} (0.1 is the default).")
 
 
 def lattice_shape(scene: dict) -> tuple[int, int]:

@@ -14,6 +14,7 @@ import numpy as np
 
 from ca_river import __version__
 from ca_river.errors import SceneError
+from ca_river.running.invariants import InvariantViolation, check_state
 from ca_river.running.io import atomic_write_text, write_csv, write_json, write_npz
 from ca_river.running.observers import Sample, observers_for
 from ca_river.running.rundir import RunDir
@@ -230,6 +231,7 @@ class _Run:
         p, step, st = self.params, self.step, self.engine.state()
         static_cm, mobile_cm = st["static"] * p.q_cm, st["mobile"] * p.q_cm
         if step % self.sample_steps == 0 or step == self.total_steps:
+            self.check_invariants(st)
             injected, outflow = self.engine.counters()
             sample = Sample(step * p.dt_s, st, injected, outflow, static_cm, mobile_cm)
             row: dict = {}
@@ -240,6 +242,22 @@ class _Run:
             write_npz(self.folder.snapshot_path(step), static_cm=static_cm.astype(np.float32),
                       mobile_cm=mobile_cm.astype(np.float32),
                       time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm))
+
+    def check_invariants(self, state: dict) -> None:
+        """The invariants of :mod:`ca_river.running.invariants` on this sample's state; on a violation
+        the run stops at once: a checkpoint (the state to inspect), a summary marked ``"failed"``
+        with the sentence, and :class:`InvariantViolation` (exit status 3)."""
+        try:
+            check_state(self.scene, self.params, state, self.step * self.params.dt_s, self.engine.counters())
+        except InvariantViolation as violation:
+            if not self.rows:
+                self.rows.append({c: float("nan") for c in self.columns})
+            self.checkpoint()
+            summary = self.summary("failed")
+            summary["failure"] = violation.message
+            summary["failure_invariant"] = violation.invariant
+            write_json(self.folder.summary_path, summary)
+            raise
 
     def write_timeseries(self) -> None:
         """The sampled columns, then those the observers derive from the whole history."""
@@ -304,10 +322,11 @@ class _Run:
         per_step = hits / self.step if self.step else 0.0
         warnings = []
         if per_step > SPEED_CAP_WARNING:
+            from ca_river.running.invariants import speed_cap_causes
+
             warnings.append(
-                f"the speed cap bound {per_step:.2f} times per step (at most about 0.3 in well-behaved runs): "
-                "the saltation rule is probably in its fast state, which flattens the flank; results at this "
-                "cell size and jet footprint are suspect (docs/model.md, 'The saltation rule has two states').")
+                f"the speed cap bound {per_step:.2f} times per step (at most about 0.3 in well-behaved runs), "
+                f"which flattens the flank, so results are suspect; likely because {'; '.join(speed_cap_causes(self.scene, p))}.")
         return {"mass_residual_cm3": p.quanta_to_cm3(balance["residual"]),
                 "speed_cap_hits": hits,
                 "speed_cap_hits_per_step": per_step,

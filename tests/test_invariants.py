@@ -1,0 +1,155 @@
+"""Issue 15: the run's invariants, the exit-3 path, the negative-layer fix, refused scenes, the speed-cap warning."""
+
+import json
+
+import numpy as np
+import pytest
+
+import ca_river.model.scene as scene_mod
+from ca_river import cli
+from ca_river.errors import SceneError
+from ca_river.model.engine import Engine, init_taichi
+from ca_river.model.params import make_params
+from ca_river.model.reference import ReferenceStepper
+from ca_river.model.scene import load_scene
+from ca_river.running import runner
+from ca_river.running.invariants import InvariantViolation, check_state, speed_cap_causes
+
+from conftest import build
+
+
+def _zero_state(p):
+    return {k: np.zeros((p.nx, p.ny), np.int32) for k in ("static", "mobile", "vel_x", "vel_y")}
+
+
+def _scene(*sets):
+    return load_scene("bcii", ["lattice.size_cm=1.6", *sets])[0]
+
+
+@pytest.mark.parametrize("field,value,invariant", [("mobile", -3, "no negative layer"),
+                                                    ("static", -1, "no negative layer")])
+def test_negative_layer_is_a_violation(field, value, invariant):
+    scene = _scene()
+    p = make_params(scene)
+    st = _zero_state(p)
+    st[field][5, 6] = value
+    with pytest.raises(InvariantViolation) as exc:
+        check_state(scene, p, st, 2.5)
+    assert exc.value.invariant == invariant and exc.value.cell == (5, 6) and exc.value.time_s == 2.5
+    msg = str(exc.value)
+    assert "cell (5, 6)" in msg and "t = 2.5 s" in msg and "likely cause" in msg and msg.count(". ") == 0
+
+
+def test_courant_and_slope_and_finite_violations():
+    scene = _scene()
+    p = make_params(scene)
+    st = _zero_state(p)
+    check_state(scene, p, st, 0.0)
+    st["mobile"][2, 2] = 10
+    st["vel_x"][2, 2] = p.vmax + 2          # rounding slack: still inside the bound
+    check_state(scene, p, st, 0.0)
+    st["vel_x"][2, 2] = 2 * p.vmax
+    with pytest.raises(InvariantViolation, match="Courant bound.*numerics.courant"):
+        check_state(scene, p, st, 0.0)
+    st = _zero_state(p)
+    st["static"][8, 8] = 4 * 256            # a column 4 cells tall next to empty floor: 76 deg
+    with pytest.raises(InvariantViolation, match="static slope.*rest_angle_deg"):
+        check_state(scene, p, st, 1.0)
+    st = _zero_state(p)
+    st["static"][8, 8] = 200                # 38 deg: above Phi0 = 36.5 but within one step's tolerance
+    check_state(scene, p, st, 1.0)
+    st["extra"] = np.array([np.nan])
+    with pytest.raises(InvariantViolation, match="finite"):
+        check_state(scene, p, st, 1.0)
+
+
+def test_small_runout_keeps_layers_non_negative(monkeypatch):
+    """The negative rolling layer (runout 0.001: stop speed > vmax) is gone, in engine and reference alike."""
+    monkeypatch.setattr(scene_mod, "_check_resolvable", lambda scene: None)
+    for extra in ([], ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0", "rules.erosion=0"]):
+        scene = _scene("material.runout_cm=0.001", "source.flux_cm3_s=2", *extra)
+        p = make_params(scene)
+        assert p.stop_speed > 4096 > p.vmax          # the floor alone would move 1.9 cells a step
+        init_taichi("cpu")
+        eng, ref = Engine(p), ReferenceStepper(p)
+        for _ in range(4):
+            eng.advance(25)
+            ref.advance(25)
+            st = eng.state()
+            check_state(scene, p, st, eng.step_count * p.dt_s)
+            for k, v in ref.state().items():
+                assert np.array_equal(v, st[k]), k
+
+
+@pytest.mark.parametrize("sets,words", [
+    (["material.runout_cm=0.001"], ["material.runout_cm = 0.001", "use material.runout_cm >= 0.016"]),
+    (["material.stop_angle_deg=1"], ["material.runout_cm = 0.4", "material.stop_speed_cm_s"]),
+    (["lattice.dx_cm=1.5", "run.duration_s=20"], ["lattice.dx_cm = 1.5 is too coarse", "use lattice.dx_cm <= 0.58"]),
+])
+def test_unresolvable_scenes_are_refused(sets, words):
+    with pytest.raises(SceneError) as exc:
+        load_scene("bcii", sets)
+    for w in words:
+        assert w in str(exc.value)
+
+
+def test_resolvable_scenes_are_accepted():
+    for sets in (["material.runout_cm=0.016"], ["material.stop_angle_deg=1", "material.stop_speed_cm_s=3"],
+                 ["lattice.dx_cm=0.5", "run.duration_s=20"], ["source.flux_cm3_s=1e-4"], ["source.flux_cm3_s=0"],
+                 ["boundary.kind=hele_shaw", "lattice.dx_cm=0.4", "boundary.gap_cm=0.4"]):
+        load_scene("bcii", sets)
+
+
+def test_endless_saltation_is_refused():
+    # found by the property test: a drop of 1e-300 cm launched grains so slowly that the flight
+    # counter overflowed i32 and the kernel did not compile (exit 1)
+    with pytest.raises(SceneError, match="source.drop_height_cm = 1e-300.*2\\^30 steps"):
+        load_scene("bcii", ["source.drop_height_cm=1e-300"])
+
+
+def test_refused_scene_exits_2(tmp_path, capsys):
+    assert cli.main(["run", "--out", str(tmp_path / "r"), "--set", "material.runout_cm=0.001", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "material.runout_cm = 0.001" in err and err.count("\n") == 1
+
+
+def test_violation_stops_the_run_with_exit_3(tmp_path, monkeypatch, capsys):
+    """A state broken after the first sample: checkpoint, summary 'failed' with the sentence, exit 3."""
+    real = runner.check_state
+
+    def corrupting(scene, p, state, time_s, counters=()):
+        if time_s > 0:
+            state = dict(state, mobile=state["mobile"] - 1)    # every empty cell now holds -1 quantum
+        return real(scene, p, state, time_s, counters)
+
+    monkeypatch.setattr(runner, "check_state", corrupting)
+    out = tmp_path / "r"
+    rc = cli.main(["run", "--out", str(out), "--set", "run.duration_s=1", "--set", "lattice.size_cm=2",
+                   "--set", "run.sample_every_s=0.25", "--quiet"])
+    assert rc == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["failure_invariant"] == "no negative layer"
+    assert "invariant 'no negative layer' broken" in summary["failure"] and "t = 0.25" in summary["failure"]
+    assert (out / "checkpoint.npz").is_file()
+    assert summary["failure"] in capsys.readouterr().err
+    assert summary["steps"] < 1 / summary["dt_s"] / 2
+
+
+def test_speed_cap_causes_name_the_scene():
+    def causes(*sets):
+        scene = load_scene("bcii", list(sets))[0]
+        return " ".join(speed_cap_causes(scene, make_params(scene)))
+
+    assert "source.flux_cm3_s = 40" in causes("source.flux_cm3_s=40")
+    assert "angles Phi0 = 3" in causes("material.rest_angle_deg=3", "material.stop_angle_deg=2")
+    assert "angles Phi0 = 75" in causes("material.rest_angle_deg=75", "material.stop_angle_deg=70")
+    assert "fast state" in causes("lattice.dx_cm=0.141") and "saltation" not in causes("source.flux_cm3_s=40")
+    assert "no scene key stands out" in causes()
+
+
+def test_default_run_holds_its_invariants():
+    eng = build(["lattice.size_cm=3", "source.flux_cm3_s=0.5"])
+    scene = load_scene("bcii", ["lattice.size_cm=3", "source.flux_cm3_s=0.5"])[0]
+    for _ in range(5):
+        eng.advance(200)
+        check_state(scene, eng.p, eng.state(), eng.step_count * eng.p.dt_s)
