@@ -26,6 +26,68 @@ def _scene_list() -> str:
         return "  (see: ca-river scenes)"
 
 
+#: Each experiment's one-line summary, running time, example and options (``experiment NAME --help``).
+EXPERIMENT_HELP = {
+    "stability": ("The stability table: extreme and stiff scenes, each run briefly or refused; mass balance, "
+                  "finite fields and static slopes per case (stability.csv).",
+                  "Running time: a few minutes on 2 cores (short runs of every case); --fast leaves out the "
+                  "slowest cases.",
+                  "ca-river experiment stability --fast", ("fast",)),
+    "kinematics": ("The revolving river against the paper's laws: piles at several fluxes and seeds (and one "
+                   "cylinder); direction, turns after onset, omega against r and t, the mass-balance ratio, "
+                   "slopes and theta_c (kinematics.csv and figures).",
+                   "Running time: the default set (3 fluxes x 2 seeds + 1 cylinder, 200 s each) took about 11 "
+                   "minutes on 2 cores (docs/model.md); --fast: 2 fluxes, 1 seed, 120 s.",
+                   "ca-river experiment kinematics --fluxes 0.5 --seeds 1 --duration 120",
+                   ("fast", "workers", "fluxes_kinematics", "seeds", "duration_kinematics")),
+    "hele-shaw": ("The Hele-Shaw cell: heaps at several fluxes F and gaps w; x_ci from the foot's stall share "
+                  "(hele_shaw.csv, hele_shaw.png, spatio-temporal diagrams).",
+                  "Running time: the default 3 gaps x 3 fluxes x 2 seeds of 300 s take about 15 minutes on 2 "
+                  "cores (20-80 s a heap); --fast: 8 cm cells, 20 s, under a minute.",
+                  "ca-river experiment hele-shaw --fluxes 0.125,0.25 --gaps 0.4 --seeds 1",
+                  ("fast", "executor", "workers", "scheduler", "resume", "fluxes_hele_shaw", "gaps", "seeds",
+                   "duration_hele_shaw", "phase_diagram")),
+    "phase-diagram": ("The regime map: piles grown at several fluxes through the continuous and intermittent "
+                      "regimes; r1, r2, r3 per flux (phase_diagram.csv, phase_diagram.png).",
+                      "Running time: the full plan (4 fluxes x 2 seeds on a 16 cm table, up to 800 s) took 29 "
+                      "minutes on 2 busy cores (docs/model.md); --fast: 3 cm piles of 4 s, about a minute.",
+                      "ca-river experiment phase-diagram --fast",
+                      ("fast", "executor", "workers")),
+    "convergence": ("Error against run time: a pile and the river at several cell sizes and time steps; an "
+                    "order per quantity where its error falls (convergence.csv, error_vs_runtime.png).",
+                    "Running time: about 25 minutes on 2 cores; --fast: the pile only at three cell sizes, a few "
+                    "minutes.",
+                    "ca-river experiment convergence --fast",
+                    ("fast", "threads")),
+}
+
+#: The options the experiments share (argparse flags and keywords), by name.
+EXPERIMENT_OPTIONS = {
+    "fast": (("--fast",), dict(action="store_true", help="the small, quick version")),
+    "executor": (("--executor",), dict(choices=("local", "dask"), default="local",
+                                       help="the sweep's executor (dask: pip install '.[cluster]')")),
+    "workers": (("--workers",), dict(type=int, default=None, metavar="N",
+                                     help="runs at once (default: one per core)")),
+    "scheduler": (("--scheduler",), dict(default=None, metavar="ADDRESS", help="an existing dask scheduler")),
+    "resume": (("--resume",), dict(action="store_true", help="continue an interrupted sweep")),
+    "fluxes_kinematics": (("--fluxes",), dict(default=None, metavar="LIST",
+                                              help="fluxes F in cm^3/s, comma-separated (default 0.25,0.5,1)")),
+    "fluxes_hele_shaw": (("--fluxes",), dict(default=None, metavar="LIST",
+                                             help="fluxes F in cm^3/s, comma-separated (default 0.125,0.25,0.5)")),
+    "gaps": (("--gaps",), dict(default=None, metavar="LIST",
+                               help="plate gaps w in cm, comma-separated (default 0.4,0.8,1.2)")),
+    "seeds": (("--seeds",), dict(default=None, metavar="LIST", help="seeds, comma-separated (default 1,2)")),
+    "duration_kinematics": (("--duration",), dict(type=float, default=None, metavar="S",
+                                                  help="simulated seconds per pile (default 200)")),
+    "duration_hele_shaw": (("--duration",), dict(type=float, default=None, metavar="S",
+                                                 help="simulated seconds per heap (default 300)")),
+    "phase_diagram": (("--phase-diagram",), dict(type=Path, default=None, metavar="CSV",
+                                                 help="a phase_diagram.csv whose r2 and r3 lines are overlaid")),
+    "threads": (("--threads",), dict(type=int, default=None, metavar="N",
+                                     help="CPU threads of each run (default 1, so wall times compare)")),
+}
+
+
 def _parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
     ap = argparse.ArgumentParser(prog="ca-river", formatter_class=fmt,
@@ -77,26 +139,20 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--force", action="store_true", help="start an existing sweep folder over")
     sweep.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
-    exp = sub.add_parser("experiment", help="run a named experiment", formatter_class=fmt,
+    exp = sub.add_parser("experiment", help="run a named experiment (ca-river experiment NAME --help)",
+                         formatter_class=fmt,
                          description="Run one of the experiments behind docs/model.md and write its tables and "
-                                     "figures into --out.",
+                                     "figures into --out. Each has its own options: ca-river experiment NAME --help.",
                          epilog="examples:\n  ca-river experiment stability --fast\n"
                                 "  ca-river experiment kinematics --fluxes 0.5 --seeds 1 --duration 120")
-    exp.add_argument("name", choices=tuple(EXPERIMENTS), help="which experiment")
-    exp.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default: runs/NAME)")
-    exp.add_argument("--fast", action="store_true", help="leave out the slowest cases (phase-diagram, hele-shaw: tiny scenes)")
-    exp.add_argument("--executor", choices=("local", "dask"), default="local", help="phase-diagram, hele-shaw: the sweep's executor")
-    exp.add_argument("--workers", type=int, default=None, help="phase-diagram, hele-shaw, kinematics: runs at once (default: one per core)")
-    exp.add_argument("--scheduler", default=None, metavar="ADDRESS", help="hele-shaw: an existing dask scheduler")
-    exp.add_argument("--resume", action="store_true", help="hele-shaw: continue an interrupted sweep")
-    exp.add_argument("--fluxes", default=None, help="hele-shaw: fluxes F in cm^3/s, comma-separated (default 0.125,0.25,0.5); kinematics: (default 0.25,0.5,1)")
-    exp.add_argument("--gaps", default=None, help="hele-shaw: plate gaps w in cm, comma-separated (default 0.4,0.8,1.2)")
-    exp.add_argument("--seeds", default=None, help="hele-shaw, kinematics: seeds, comma-separated (default 1,2)")
-    exp.add_argument("--duration", type=float, default=None, help="hele-shaw: simulated seconds per heap (default 300); kinematics: per pile (default 200)")
-    exp.add_argument("--phase-diagram", type=Path, default=None, metavar="CSV",
-                     help="hele-shaw: a phase_diagram.csv whose r2 and r3 lines are overlaid")
-    exp.add_argument("--threads", type=int, default=None,
-                     help="CPU threads of each run (convergence only; default 1, so wall times compare)")
+    names = exp.add_subparsers(dest="name", metavar="NAME", required=True, help="which experiment")
+    for name, (summary, timing, example, options) in EXPERIMENT_HELP.items():
+        one = names.add_parser(name, help=summary, formatter_class=fmt, description=f"{summary}\n\n{timing}",
+                               epilog=f"example:\n  {example}")
+        one.add_argument("--out", type=Path, default=None, metavar="DIR", help=f"output folder (default: runs/{name})")
+        for option in options:
+            flags, kwargs = EXPERIMENT_OPTIONS[option]
+            one.add_argument(*flags, **kwargs)
 
     sub.add_parser("scenes", help="list the built-in scenes", formatter_class=fmt,
                    epilog="example:\n  ca-river scenes")

@@ -86,6 +86,23 @@ def test_every_argument_has_help_and_every_verb_an_example():
         assert f"  {scene} " in run_help
 
 
+def test_each_experiment_has_its_own_options_description_and_running_time():
+    _, verbs = _subparsers()
+    exp = verbs["experiment"]
+    names = next(a for a in exp._actions if isinstance(a, argparse._SubParsersAction)).choices
+    assert set(names) == set(cli.EXPERIMENTS)
+    for name, parser in names.items():
+        text = parser.format_help()
+        assert "Running time" in text and "example" in text, name
+        for action in parser._actions:
+            if not isinstance(action, argparse._HelpAction):
+                assert action.help, f"experiment {name} {action.dest} has no help"
+    # an option of another experiment is refused, not silently ignored
+    assert "--gaps" in names["hele-shaw"].format_help() and "--gaps" not in names["kinematics"].format_help()
+    with pytest.raises(SystemExit):
+        cli._parser().parse_args(["experiment", "stability", "--fluxes", "1"])
+
+
 def test_readme_synopsis_names_every_verb():
     readme = open(os.path.join(os.path.dirname(__file__), "..", "README.md")).read()
     _, verbs = _subparsers()
