@@ -42,7 +42,9 @@ from ca_river.model.terms.failure import ti_fails, ti_released
 from ca_river.model.terms.friction import ti_bounded, ti_brake
 from ca_river.model.terms.gather import ti_gather
 from ca_river.model.terms.gravity import ti_gained_speed
+from ca_river.model.terms.impact import ti_ceiling
 from ca_river.model.terms.intmath import ti_dilute, ti_isqrt
+from ca_river.model.terms.restart import ti_kink
 from ca_river.model.terms.rounding import ti_fractions, ti_shares
 from ca_river.model.terms.settling import ti_deposit, ti_is_thick, ti_settles
 from ca_river.model.terms.source import ti_pour
@@ -260,7 +262,11 @@ class Engine:
             elif mc > 0:
                 slow = self._is_slow(i, j)
                 thick = ti_is_thick(self.p, mc)
-                if slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick):
+                settle = slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick)
+                if ti.static(self.p.h_start_quanta > 0):
+                    if not settle and not self._flying(i, j) and surface < rest:
+                        settle = ti_kink(self, i, j, mc)
+                if settle:
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
                     h_new = hc + dep
                     m_new = mc - dep
@@ -289,10 +295,11 @@ class Engine:
             if total > 0:
                 surface = self.surf[i, j]
                 rest = self._rest(i, j)
-                speed = ti_gained_speed(self.p, vx, vy, _speed(vx, vy), surface, dropq)
+                old = _speed(vx, vy)
+                speed = ti_gained_speed(self.p, vx, vy, old, surface, dropq)
                 if not self._flying(i, j):
                     speed -= ti_brake(self, m, rest)
-                speed, capped = ti_bounded(self.p, speed, surface, rest)
+                speed, capped = ti_bounded(self.p, speed, surface, rest, ti_ceiling(self.p, old))
                 if capped:
                     self.step_cap[None] += 1   # the speed cap (the time-step limit) binds here
                 frac = ti_fractions(weight, total)
