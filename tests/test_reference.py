@@ -34,6 +34,7 @@ SCENES = {
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
     "hele_shaw_impact_momentum": HELE_SHAW + ["rules.impact_momentum=true", "material.saltation_cm=0",
                                               "source.drop_height_cm=4"],
+    "hele_shaw_floor": HELE_SHAW + ["material.h_min_cm=0.02", "material.saltation_cm=0"],
     "hele_shaw_restart": HELE_SHAW + ["material.h_start_cm=0.02", "material.saltation_cm=0"],
     "bcii_restart": BASE + ["material.h_start_cm=0.02"],
     "bcii_impact_momentum": BASE + ["rules.impact_momentum=true", "source.drop_height_cm=4"],

@@ -96,6 +96,7 @@ class Params:
     flow_exponent: int = 1
     erosion_q16: int = 0              # erosion rate per step, fixed point / 65536
     thick_quanta: int = 0             # layers thicker than this settle only below Phi1 (and alone erode); 0: off
+    h_min_quanta: int = 0             # material.h_min_cm in quanta (terms/floor.py); 0: off
     h_start_quanta: int = 0           # material.h_start_cm in quanta (terms/restart.py); 0: off
     impact: bool = False              # rules.impact_momentum: the jet's speed past vmax (terms/impact.py)
     vhard: int = 0                    # with impact: the speed ceiling, one cell per step (VEL_ONE)
@@ -173,7 +174,7 @@ def make_params(scene: dict) -> Params:
         gravity_gain=gravity_gain, friction=friction,
         inertia_slope=round(rules["inertia"] * tan_slope(phi1, qpc)),
         salt_speed=round(salt_cm_s * vel_per_cm_s), flight_steps=flight,
-        h_start_quanta=round(mat["h_start_cm"] / q_cm), impact=impact_on, vhard=min(VEL_ONE, round(vhard_cm_s * vel_per_cm_s)),
+        h_min_quanta=round(mat["h_min_cm"] / q_cm), h_start_quanta=round(mat["h_start_cm"] / q_cm), impact=impact_on, vhard=min(VEL_ONE, round(vhard_cm_s * vel_per_cm_s)),
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=round(rules["erosion"] * 65536),
         thick_quanta=round(rules["thick_cm"] / q_cm),

@@ -73,6 +73,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "saltation_cm": Key(0.6, float, "cm", "distance a grain saltates from the impact point before it can settle", 0.0, 1e4),
         "restitution": Key(0.35, float, "-", "share of the impact speed a grain keeps when it bounces", 0.0, 1.0),
         "h_stop_cm": Key(0.04, float, "cm", "thin-layer scale c of h_stop(s) = c (tan Phi0 - s)/(s - tan Phi1) (about two grains): a slow layer thinner than h_stop(slope) stops", 0.0, 10.0),
+        "h_min_cm": Key(0.0, float, "cm", "issue 14, grain floor: a rolling layer thinner than this (single grains), out of flight, settles at any speed where its bed or free surface is not steeper than Phi0; 0: off", 0.0, 10.0),
         "h_start_cm": Key(0.0, float, "cm", "issue 14, hysteretic restart: a rolling layer thinner than this, below Phi0, with no rolling layer on any lower neighbour, settles at any speed (a thin layer does not advance onto stopped ground: a kink that stops arriving grains); 0: off", 0.0, 10.0),
         "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain)", 0.0, 1e3),
     },

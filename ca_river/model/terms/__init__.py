@@ -41,6 +41,7 @@ TERMS: tuple[Term, ...] = (
     Term("failure", 1, ("material.rest_angle_deg", "rules.relax_deg", "rules.quenched_noise_deg")),
     Term("settling", 1, ("material.stop_angle_deg", "material.stop_speed_cm_s", "rules.rest_static",
                          "rules.thin_layer", "material.h_stop_cm", "rules.thick_cm")),
+    Term("floor", 1, ("material.h_min_cm",)),
     Term("restart", 1, ("material.h_start_cm",)),
     Term("erosion", 1, ("rules.erosion", "rules.thick_cm")),
     Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent")),
