@@ -32,12 +32,6 @@ SCENES = {
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
-    "hele_shaw_impact_momentum": HELE_SHAW + ["rules.impact_momentum=true", "material.saltation_cm=0",
-                                              "source.drop_height_cm=4"],
-    "hele_shaw_floor": HELE_SHAW + ["material.h_min_cm=0.02", "material.saltation_cm=0"],
-    "hele_shaw_restart": HELE_SHAW + ["material.h_start_cm=0.02", "material.saltation_cm=0"],
-    "bcii_restart": BASE + ["material.h_start_cm=0.02"],
-    "bcii_impact_momentum": BASE + ["rules.impact_momentum=true", "source.drop_height_cm=4"],
 }
 
 #: The engine's scratch fields, in the order the passes write them.

@@ -39,13 +39,10 @@ from ca_river.model.terms.blocks import ti_is_awake, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
 from ca_river.model.terms.erosion import ti_lifted
 from ca_river.model.terms.failure import ti_fails, ti_released
-from ca_river.model.terms.floor import ti_trapped
 from ca_river.model.terms.friction import ti_bounded, ti_brake
 from ca_river.model.terms.gather import ti_gather
 from ca_river.model.terms.gravity import ti_gained_speed
-from ca_river.model.terms.impact import ti_ceiling
 from ca_river.model.terms.intmath import ti_dilute, ti_isqrt
-from ca_river.model.terms.restart import ti_kink, ti_moving
 from ca_river.model.terms.rounding import ti_fractions, ti_shares
 from ca_river.model.terms.settling import ti_deposit, ti_is_thick, ti_settles
 from ca_river.model.terms.source import ti_pour
@@ -153,8 +150,6 @@ class Engine:
         self.vel2_y = ti.field(ti.i32, n)
         self.send = ti.field(ti.i32, n + (8,))
         self.surf = ti.field(ti.i64, n)      # steepest free-surface (h + m) drop, 16-neighbour stencil
-        if p.h_start_quanta > 0:
-            self.moving = ti.field(ti.i32, n)   # terms/restart.py: the layers moving at the start of the step
         if self.use_flight:
             self.flight = ti.field(ti.i32, n)
             self.flight2 = ti.field(ti.i32, n)
@@ -233,9 +228,6 @@ class Engine:
 
     @ti.func
     def _one_step(self, step, inject_before, inject_after):
-        if ti.static(self.p.h_start_quanta > 0):
-            for i, j in ti.ndrange(self.p.nx, self.p.ny):
-                self.moving[i, j] = ti_moving(self, i, j)   # 0: which layers move (terms/restart.py)
         for i, j in ti.ndrange(self.p.nx, self.p.ny):
             self._exchange(i, j)                         # 1
         for i, j in ti.ndrange(self.p.nx, self.p.ny):
@@ -268,14 +260,7 @@ class Engine:
             elif mc > 0:
                 slow = self._is_slow(i, j)
                 thick = ti_is_thick(self.p, mc)
-                settle = slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick)
-                if ti.static(self.p.h_min_quanta > 0):
-                    if not settle and not self._flying(i, j):
-                        settle = ti_trapped(self.p, mc, surface, steepest, rest)
-                if ti.static(self.p.h_start_quanta > 0):
-                    if not settle and not self._flying(i, j) and surface < rest:
-                        settle = ti_kink(self, i, j, mc)
-                if settle:
+                if slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
                     h_new = hc + dep
                     m_new = mc - dep
@@ -304,11 +289,10 @@ class Engine:
             if total > 0:
                 surface = self.surf[i, j]
                 rest = self._rest(i, j)
-                old = _speed(vx, vy)
-                speed = ti_gained_speed(self.p, vx, vy, old, surface, dropq)
+                speed = ti_gained_speed(self.p, vx, vy, _speed(vx, vy), surface, dropq)
                 if not self._flying(i, j):
                     speed -= ti_brake(self, m, rest)
-                speed, capped = ti_bounded(self.p, speed, surface, rest, ti_ceiling(self.p, old))
+                speed, capped = ti_bounded(self.p, speed, surface, rest)
                 if capped:
                     self.step_cap[None] += 1   # the speed cap (the time-step limit) binds here
                 frac = ti_fractions(weight, total)

@@ -96,10 +96,6 @@ class Params:
     flow_exponent: int = 1
     erosion_q16: int = 0              # erosion rate per step, fixed point / 65536
     thick_quanta: int = 0             # layers thicker than this settle only below Phi1 (and alone erode); 0: off
-    h_min_quanta: int = 0             # material.h_min_cm in quanta (terms/floor.py); 0: off
-    h_start_quanta: int = 0           # material.h_start_cm in quanta (terms/restart.py); 0: off
-    impact: bool = False              # rules.impact_momentum: the jet's speed past vmax (terms/impact.py)
-    vhard: int = 0                    # with impact: the speed ceiling, one cell per step (VEL_ONE)
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
     serial_max_cells: int = 0         # lattices up to this many cells step serially, several steps per launch (CPU)
@@ -149,9 +145,7 @@ def make_params(scene: dict) -> Params:
     # Grains leave the flank at the speed whose Coulomb run-out on the floor is delta_r.
     vmax_cm_s = math.sqrt(2.0 * GRAVITY_CM_S2 * mu * mat["runout_cm"])
     impact = math.sqrt(2.0 * GRAVITY_CM_S2 * src["drop_height_cm"])
-    impact_on = bool(rules["impact_momentum"])
-    vhard_cm_s = vmax_cm_s / num["courant"]          # one cell per step: the Courant limit itself
-    salt_cm_s = min(mat["restitution"] * impact, vhard_cm_s if impact_on else vmax_cm_s)
+    salt_cm_s = min(mat["restitution"] * impact, vmax_cm_s)
     dt = num["courant"] * dx / vmax_cm_s
     vel_per_cm_s = dt / dx * VEL_ONE
     accel_per_tan = GRAVITY_CM_S2 * dt * dt / dx * VEL_ONE      # velocity units per step per unit tangent
@@ -174,7 +168,6 @@ def make_params(scene: dict) -> Params:
         gravity_gain=gravity_gain, friction=friction,
         inertia_slope=round(rules["inertia"] * tan_slope(phi1, qpc)),
         salt_speed=round(salt_cm_s * vel_per_cm_s), flight_steps=flight,
-        h_min_quanta=round(mat["h_min_cm"] / q_cm), h_start_quanta=round(mat["h_start_cm"] / q_cm), impact=impact_on, vhard=min(VEL_ONE, round(vhard_cm_s * vel_per_cm_s)),
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=round(rules["erosion"] * 65536),
         thick_quanta=round(rules["thick_cm"] / q_cm),
@@ -222,7 +215,7 @@ def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float) -> N
     p.jet_cells = cells.astype(np.int32)
     p.jet_weights = np.full(len(cells), 1000, dtype=np.int64)
     vel = np.zeros((len(cells), 2), dtype=np.int64)
-    if p.saltation or p.impact:
+    if p.saltation:
         di = cells[:, 0] - ci
         dj = cells[:, 1] - cj
         d = np.hypot(di, dj)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from ca_river.model.params import NEIGH8, Params, seed_key
-from ca_river.model.terms import erosion, failure, floor, friction, gather, gravity, impact, restart, rounding, settling, source, transport
+from ca_river.model.terms import erosion, failure, friction, gather, gravity, rounding, settling, source, transport
 from ca_river.model.terms.boundaries import Masks, pad
 from ca_river.model.terms.intmath import dilute, isqrt
 from ca_river.model.terms.survey import survey
@@ -195,10 +195,6 @@ class ReferenceStepper:
         landed = (self.flight <= 0) if self.use_flight else True
         thick = settling.is_thick(p, m)
         stop = layer & slow & landed & settling.settles(p, m, surface, steepest, rest, thick)
-        if p.h_min_quanta > 0:
-            stop |= layer & landed & floor.trapped(p, m, surface, steepest, rest)
-        if p.h_start_quanta > 0:
-            stop |= layer & landed & (surface < rest) & restart.kink(self.masks, p, h, m, self.vel_x, self.vel_y)
         dep = settling.deposit(m, capacity)
         h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
         if p.erosion_q16 > 0:
@@ -217,11 +213,10 @@ class ReferenceStepper:
         moving = (m2 > 0) & self.active
         weights, dropq, total = self._weights(h2 + m2, vx, vy)
         go = moving & (total > 0)
-        old = isqrt(vx * vx + vy * vy)
-        speed = gravity.gained_speed(p, vx, vy, old, surface, dropq)
+        speed = gravity.gained_speed(p, vx, vy, isqrt(vx * vx + vy * vy), surface, dropq)
         flying = (self.flight > 0) if self.use_flight else np.zeros(self.shape, dtype=bool)
         speed = np.where(flying, speed, speed - friction.brake(p, m2, rest, go))
-        speed, capped = friction.bounded(p, speed, surface, rest, impact.ceiling(p, old))
+        speed, capped = friction.bounded(p, speed, surface, rest)
         self.total_cap += int((go & capped).sum())
         fracs = rounding.fractions(weights, np.where(go, total, 1))
         shares = rounding.shares(p, self.key, step_index, self.cells, m2 * speed, fracs, go)

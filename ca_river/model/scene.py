@@ -73,8 +73,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "saltation_cm": Key(0.6, float, "cm", "distance a grain saltates from the impact point before it can settle", 0.0, 1e4),
         "restitution": Key(0.35, float, "-", "share of the impact speed a grain keeps when it bounces", 0.0, 1.0),
         "h_stop_cm": Key(0.04, float, "cm", "thin-layer scale c of h_stop(s) = c (tan Phi0 - s)/(s - tan Phi1) (about two grains): a slow layer thinner than h_stop(slope) stops", 0.0, 10.0),
-        "h_min_cm": Key(0.0, float, "cm", "issue 14, grain floor: a rolling layer thinner than this (single grains), out of flight, settles at any speed where its bed or free surface is not steeper than Phi0; 0: off", 0.0, 10.0),
-        "h_start_cm": Key(0.0, float, "cm", "issue 14, hysteretic restart: a rolling layer thinner than this, below Phi0, with no rolling layer on any lower neighbour, settles at any speed (a thin layer does not advance onto stopped ground: a kink that stops arriving grains); 0: off", 0.0, 10.0),
         "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain)", 0.0, 1e3),
     },
     "boundary": {
@@ -96,7 +94,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "flow_exponent": Key(2, int, "-", "the transport weights are (slope + inertia term)^p: p = 2 concentrates the flow on the steepest path (flow concentration), p = 1 is multiple-flow-direction", 1, 2),
         "erosion": Key(0.1, float, "1/step", "BCRE exchange for moving layers: a layer faster than stop_speed on a bed steeper than Phi1 lifts erosion * m * (tan s - tan Phi1) / tan Phi1 of its bed per step (at most the excess over Phi1), so a river digs its bed towards Phi1; 0: off", 0.0, 1.0),
         "thick_cm": Key(0.02, float, "cm", "frozen-side protection: a slow layer thicker than this settles only where its free surface is below Phi1 (rest_static and thin_layer stopping up to Phi0 apply to thinner layers only), and with rules.erosion only layers thicker than this erode; 0: off", 0.0, 10.0),
-        "impact_momentum": Key(False, bool, "-", "issue 14, M3: grains land with restitution * sqrt(2 g drop_height) outward from the impact point (with or without saltation), capped at one cell per step instead of vmax; above vmax gravity adds nothing and friction brakes (off: the landing speed is capped at vmax, and zero without saltation)"),
         "inertia": Key(2.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1)", 0.0, 100.0),
         "quenched_noise_deg": Key(0.5, float, "deg", "half-width of the cell-to-cell scatter of Phi0", 0.0, 5.0),
         "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),

@@ -1,5 +1,8 @@
 """Boundaries: which neighbours mass cannot enter, and where it leaves the lattice.
 
+The boundary is ``boundary.kind``; ``boundary.radius_cm`` sizes the cylinder,
+``boundary.gap_cm`` and ``boundary.pour_at_cm`` the Hele-Shaw cell's gap and pour line.
+
 - ``bcii`` (open table): off the lattice is open; what is sent there is outflow.
 - ``bci`` (closed cylinder): cells outside ``boundary.radius_cm`` are wall (a mask field,
   compiled only for this boundary); off the lattice is closed.
