@@ -88,6 +88,24 @@ EXPERIMENT_OPTIONS = {
 }
 
 
+def _add_experiment_parsers(sub, fmt) -> None:
+    """``experiment`` and one subparser per experiment, with its own options (:data:`EXPERIMENT_HELP`)."""
+    exp = sub.add_parser("experiment", help="run a named experiment (ca-river experiment NAME --help)",
+                         formatter_class=fmt,
+                         description="Run one of the experiments behind docs/model.md and write its tables and "
+                                     "figures into --out. Each has its own options: ca-river experiment NAME --help.",
+                         epilog="examples:\n  ca-river experiment stability --fast\n"
+                                "  ca-river experiment kinematics --fluxes 0.5 --seeds 1 --duration 120")
+    names = exp.add_subparsers(dest="name", metavar="NAME", required=True, help="which experiment")
+    for name, (summary, timing, example, options) in EXPERIMENT_HELP.items():
+        one = names.add_parser(name, help=summary, formatter_class=fmt, description=f"{summary}\n\n{timing}",
+                               epilog=f"example:\n  {example}")
+        one.add_argument("--out", type=Path, default=None, metavar="DIR", help=f"output folder (default: runs/{name})")
+        for option in options:
+            flags, kwargs = EXPERIMENT_OPTIONS[option]
+            one.add_argument(*flags, **kwargs)
+
+
 def _parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
     ap = argparse.ArgumentParser(prog="ca-river", formatter_class=fmt,
@@ -139,20 +157,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--force", action="store_true", help="start an existing sweep folder over")
     sweep.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
-    exp = sub.add_parser("experiment", help="run a named experiment (ca-river experiment NAME --help)",
-                         formatter_class=fmt,
-                         description="Run one of the experiments behind docs/model.md and write its tables and "
-                                     "figures into --out. Each has its own options: ca-river experiment NAME --help.",
-                         epilog="examples:\n  ca-river experiment stability --fast\n"
-                                "  ca-river experiment kinematics --fluxes 0.5 --seeds 1 --duration 120")
-    names = exp.add_subparsers(dest="name", metavar="NAME", required=True, help="which experiment")
-    for name, (summary, timing, example, options) in EXPERIMENT_HELP.items():
-        one = names.add_parser(name, help=summary, formatter_class=fmt, description=f"{summary}\n\n{timing}",
-                               epilog=f"example:\n  {example}")
-        one.add_argument("--out", type=Path, default=None, metavar="DIR", help=f"output folder (default: runs/{name})")
-        for option in options:
-            flags, kwargs = EXPERIMENT_OPTIONS[option]
-            one.add_argument(*flags, **kwargs)
+    _add_experiment_parsers(sub, fmt)
 
     sub.add_parser("scenes", help="list the built-in scenes", formatter_class=fmt,
                    epilog="example:\n  ca-river scenes")
