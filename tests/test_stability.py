@@ -12,7 +12,7 @@ def test_extreme_case_is_ok_or_refused(name, sets, pour, relax):
     row = run_case(name, sets, pour, relax)
     if row["outcome"] == "refused":
         assert row["message"].endswith(".") and "\n" not in row["message"]
-        assert any(word in name for word in ("range", "Phi1 > Phi0", "negative", "too big"))
+        assert any(word in name for word in ("range", "Phi1 > Phi0", "negative", "too big", "refused"))
     else:
         assert row["finite"]
         assert row["mass_residual_cm3"] == 0

@@ -26,7 +26,7 @@ SMALL = ["lattice.size_cm=2.4"]
 CASES = [
     ("hysteresis 0.01 deg", SMALL + ["material.stop_angle_deg=36.49"], 1500, 1500),
     ("no hysteresis (Phi1 = Phi0)", SMALL + ["material.stop_angle_deg=36.5"], 1500, 1500),
-    ("Phi1 = 1 deg", SMALL + ["material.stop_angle_deg=1"], 1500, 1500),
+    ("Phi1 = 1 deg (refused: its top speed is below the stop speed)", SMALL + ["material.stop_angle_deg=1"], 1500, 1500),
     ("Phi0 = 80 deg", SMALL + ["material.rest_angle_deg=80"], 1500, 1500),
     ("Phi0 = 85 deg (out of range)", SMALL + ["material.rest_angle_deg=85"], 0, 0),
     ("Phi1 > Phi0", SMALL + ["material.stop_angle_deg=40"], 0, 0),

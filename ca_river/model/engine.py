@@ -114,6 +114,16 @@ def backend_works(arch: str, timeout_s: float = 120.0) -> bool:
         return False
 
 
+def _place(builder, dtype, shape: tuple, vector: int = 0):
+    """A new field of ``dtype`` and ``shape`` (a ``vector``-component one if given), placed in ``builder``."""
+    field = ti.Vector.field(vector, dtype) if vector else ti.field(dtype)
+    if not shape:
+        builder.place(field)
+    else:
+        builder.dense(ti.axes(*range(len(shape))), shape).place(field)
+    return field
+
+
 @ti.func
 def _speed(vx, vy):
     return ti_isqrt(vx * vx + vy * vy)
@@ -142,16 +152,30 @@ class Engine:
     def __init__(self, params: Params):
         self.p = p = params
         self._flags(p)
-        self._state_fields(p)
-        self._jet_fields(p)
-        self._counter_fields()
         self.step_count = 0
         self.seed_key = seed_key(p.seed)
         # small lattices on the CPU: several steps per launch, serial (same bits, fewer launches)
         on_cpu = str(ti.lang.impl.current_cfg().arch).split(".")[-1] in ("x64", "arm64")
         self.serial = on_cpu and p.nx * p.ny <= p.serial_max_cells
+        # every field of this engine in one SNode tree, freed with the engine: Taichi holds a
+        # bounded number of trees per process, and a process that built a few dozen engines
+        # (a test session, the stability experiment) crashed when it ran out of them
+        builder = ti.FieldsBuilder()
+        self._state_fields(p, builder)
+        self._jet_fields(p, builder)
+        self._counter_fields(builder)
         if self.serial:
-            self.inject_table = ti.field(ti.i64, SERIAL_CHUNK + 1)   # the funnel's cumulative quanta by step
+            self.inject_table = _place(builder, ti.i64, (SERIAL_CHUNK + 1,))   # the funnel's quanta by step
+        self._tree = builder.finalize()
+        self._initial_values(p)
+
+    def __del__(self):
+        tree = getattr(self, "_tree", None)
+        if tree is not None:
+            try:
+                tree.destroy()
+            except Exception:   # the runtime was reset (ti.init) since: its trees are gone already
+                pass
 
     def _flags(self, p: Params) -> None:
         """Which optional terms and fields this scene compiles."""
@@ -165,53 +189,49 @@ class Engine:
         self.use_wall_friction = p.wall_friction_slope > 0
         self.use_skip = p.skip_frozen
 
-    def _state_fields(self, p: Params) -> None:
+    def _state_fields(self, p: Params, builder) -> None:
         n = (p.nx, p.ny)
-        self.static = ti.field(ti.i32, n)
-        self.mobile = ti.field(ti.i32, n)
-        self.vel_x = ti.field(ti.i32, n)
-        self.vel_y = ti.field(ti.i32, n)
+        self.static, self.mobile, self.vel_x, self.vel_y = (_place(builder, ti.i32, n) for _ in range(4))
         # scratch of one step: exchanged heights, moved velocity, shares sent
-        self.static2 = ti.field(ti.i32, n)
-        self.mobile2 = ti.field(ti.i32, n)
-        self.vel2_x = ti.field(ti.i32, n)
-        self.vel2_y = ti.field(ti.i32, n)
-        self.send = ti.field(ti.i32, n + (8,))
-        self.surf = ti.field(ti.i64, n)      # steepest free-surface (h + m) drop, 16-neighbour stencil
+        self.static2, self.mobile2, self.vel2_x, self.vel2_y = (_place(builder, ti.i32, n) for _ in range(4))
+        self.send = _place(builder, ti.i32, n + (8,))
+        self.surf = _place(builder, ti.i64, n)      # steepest free-surface (h + m) drop, 16-neighbour stencil
         if self.use_flight:
-            self.flight = ti.field(ti.i32, n)
-            self.flight2 = ti.field(ti.i32, n)
+            self.flight = _place(builder, ti.i32, n)
+            self.flight2 = _place(builder, ti.i32, n)
         if self.use_noise:
-            self.rest_slope = ti.field(ti.i64, n)
-            self.rest_slope.from_numpy(p.rest_slope_field)
+            self.rest_slope = _place(builder, ti.i64, n)
         if self.use_wall:
-            self.wall = ti.field(ti.i32, n)
-            self.wall.from_numpy(p.wall)
+            self.wall = _place(builder, ti.i32, n)
         if self.use_skip:
             # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step
             blocks = (-(-p.nx // BLOCK), -(-p.ny // BLOCK))
-            self.awake = ti.field(ti.i32, blocks)
-            self.awake_next = ti.field(ti.i32, blocks)
-            self.awake.fill(1)
+            self.awake = _place(builder, ti.i32, blocks)
+            self.awake_next = _place(builder, ti.i32, blocks)
 
-    def _jet_fields(self, p: Params) -> None:
-        n_jet = len(p.jet_cells)
-        self.jet_cell = ti.Vector.field(2, ti.i32, n_jet)
-        self.jet_cell.from_numpy(p.jet_cells)
-        self.jet_weight = ti.field(ti.i64, n_jet)
-        self.jet_weight.from_numpy(p.jet_weights)
-        self.jet_vel = ti.Vector.field(2, ti.i32, n_jet)
-        self.jet_vel.from_numpy(p.jet_vel.astype(np.int32))
+    def _jet_fields(self, p: Params, builder) -> None:
+        n_jet = (len(p.jet_cells),)
+        self.jet_cell = _place(builder, ti.i32, n_jet, vector=2)
+        self.jet_weight = _place(builder, ti.i64, n_jet)
+        self.jet_vel = _place(builder, ti.i32, n_jet, vector=2)
 
-    def _counter_fields(self) -> None:
-        # per step (integer atomics, exact), then accumulated once per step
-        self.step_out = ti.field(ti.i64, ())
-        self.step_in = ti.field(ti.i64, ())
-        self.total_out = ti.field(ti.i64, ())
-        self.total_in = ti.field(ti.i64, ())
+    def _counter_fields(self, builder) -> None:
+        # per step (integer atomics, exact), then accumulated once per step; step_cap counts the
         # cell-steps where gravity would have pushed a layer past vmax (the speed cap that sets dt)
-        self.step_cap = ti.field(ti.i64, ())
-        self.total_cap = ti.field(ti.i64, ())
+        (self.step_out, self.step_in, self.total_out, self.total_in, self.step_cap,
+         self.total_cap) = (_place(builder, ti.i64, ()) for _ in range(6))
+
+    def _initial_values(self, p: Params) -> None:
+        """The fields that do not start at zero: Phi0's scatter, the wall, the jet, the blocks."""
+        if self.use_noise:
+            self.rest_slope.from_numpy(p.rest_slope_field)
+        if self.use_wall:
+            self.wall.from_numpy(p.wall)
+        if self.use_skip:
+            self.awake.fill(1)
+        self.jet_cell.from_numpy(p.jet_cells)
+        self.jet_weight.from_numpy(p.jet_weights)
+        self.jet_vel.from_numpy(p.jet_vel.astype(np.int32))
 
     # ---- small helpers -----------------------------------------------------------
     @ti.func
