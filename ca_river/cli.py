@@ -106,6 +106,29 @@ def _add_experiment_parsers(sub, fmt) -> None:
             one.add_argument(*flags, **kwargs)
 
 
+def _add_report_parser(sub, fmt) -> None:
+    """``report``: every target of the paper against the model, with the experiments behind it."""
+    rep = sub.add_parser("report", help="the model against every target of the paper (report.html, report.md)",
+                         formatter_class=fmt,
+                         description="Run (or reuse) the experiments the comparison needs and write DIR/report.html "
+                                     "(self-contained) and DIR/report.md: one row per target of targets.md with the "
+                                     "paper's value, the model's with its spread over seeds, a verdict from the "
+                                     "tolerance table of ca_river/report/targets.py, the figure and the command.\n\n"
+                                     "Running time: --fast about 5 minutes on 2 cores; the full report runs four "
+                                     "experiments, about 1.5 hours on 2 cores, unless --reuse finds them.",
+                         epilog="examples:\n  ca-river report --out runs/report --fast\n"
+                                "  ca-river report --out docs/report --reuse docs   # from the committed experiments")
+    rep.add_argument("--out", type=Path, required=True, metavar="DIR", help="the report's folder")
+    rep.add_argument("--fast", action="store_true", help="small scenes, a few minutes; every row says it is a fast run")
+    rep.add_argument("--workers", type=int, default=None, metavar="N", help="runs at once in each experiment")
+    rep.add_argument("--executor", choices=("local", "dask"), default="local",
+                     help="the sweeps' executor (dask: pip install '.[cluster]')")
+    rep.add_argument("--resume", action="store_true", help="continue the unfinished experiments in DIR/experiments")
+    rep.add_argument("--reuse", type=Path, default=None, metavar="FOLDER",
+                     help="read experiment folders FOLDER/NAME first, read-only, where they hold the plan "
+                          "(e.g. docs)")
+
+
 def _parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
     ap = argparse.ArgumentParser(prog="ca-river", formatter_class=fmt,
@@ -158,6 +181,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
     _add_experiment_parsers(sub, fmt)
+    _add_report_parser(sub, fmt)
 
     sub.add_parser("scenes", help="list the built-in scenes", formatter_class=fmt,
                    epilog="example:\n  ca-river scenes")
@@ -438,6 +462,15 @@ def _hele_shaw(args) -> int:
     return 0
 
 
+def _report(args) -> int:
+    from ca_river.report.build import build_report
+
+    html_path, md_path = build_report(args.out, fast=args.fast, workers=args.workers, executor=args.executor,
+                                      resume=args.resume, reuse=args.reuse)
+    print(f"{html_path}\n{md_path}")
+    return 0
+
+
 def _description(kind: str, name: str) -> str:
     from ca_river import data
     from ca_river.model.scene import read_toml
@@ -451,7 +484,7 @@ def _description(kind: str, name: str) -> str:
 
 #: The handler of each command, and of each experiment (``ca-river experiment NAME``).
 COMMANDS = {"run": _run, "sweep": _sweep, "scenes": _scenes, "presets": _presets, "keys": _keys,
-            "bench": _bench, "render": _render}
+            "bench": _bench, "render": _render, "report": _report}
 EXPERIMENTS = {"stability": _stability, "kinematics": _kinematics, "hele-shaw": _hele_shaw,
                "phase-diagram": _phase_diagram, "convergence": _convergence}
 
