@@ -22,7 +22,8 @@ from ca_river.report.targets import TARGETS, TOLERANCES, Check, verdict
 from ca_river.running.io import atomic_write_text, write_csv, write_json, write_npz
 from ca_river.running.rundir import RunDir
 
-TARGETS_MD = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "targets.md"
+REPO = Path(__file__).resolve().parents[1]
+TARGETS_MD = REPO.parent / "shared" / "reference" / "targets.md"
 
 
 def _kept_run(path: Path, scene: dict, ts: dict, static: np.ndarray) -> str:
@@ -195,3 +196,26 @@ def test_a_folder_of_another_plan_is_refused(tmp_path):
 def test_the_targets_are_those_of_targets_md():
     ids = re.findall(r"^\| ([KPH]\d+) \|", TARGETS_MD.read_text(), re.M)
     assert ids == [t.id for t in TARGETS]
+
+
+def _after_header(md: str) -> str:
+    """The report from its targets table on (the header holds the commit, machine and wall time)."""
+    return md[md.index("## Targets"):]
+
+
+def test_the_committed_report_is_what_the_command_writes(tmp_path, monkeypatch):
+    """docs/report/report.md is ``ca-river report --out docs/report --reuse docs``, its header aside."""
+    monkeypatch.chdir(REPO)
+    _, md_path = build_report(tmp_path / "report", reuse=Path("docs"))
+    committed = (REPO / "docs" / "report" / "report.md").read_text()
+    assert _after_header(md_path.read_text()) == _after_header(committed), \
+        "docs/report is stale: run ca-river report --out docs/report --reuse docs"
+
+
+def test_bad_input_is_one_sentence(tmp_path):
+    from ca_river import cli
+
+    (tmp_path / "file").write_text("")
+    assert cli.main(["report", "--out", str(tmp_path / "file")]) == 2
+    assert cli.main(["report", "--out", str(tmp_path / "r"), "--reuse", str(tmp_path / "nothing")]) == 2
+    assert cli.main(["report", "--out", str(tmp_path / "r"), "--workers", "0"]) == 2

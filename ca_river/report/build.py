@@ -10,11 +10,12 @@ import time
 from pathlib import Path
 
 from ca_river import __version__
+from ca_river.errors import SceneError
 from ca_river.report import figures as figs
 from ca_river.report.evidence import read_outputs
 from ca_river.report.measure import measure, roughness_profiles
 from ca_river.report.plan import obtain, plans
-from ca_river.report.targets import TARGETS, row_verdict
+from ca_river.report.targets import MET, MISSED, NOT_MEASURABLE, TARGETS, row_verdict
 from ca_river.report.write import Row, write_report
 
 
@@ -84,6 +85,10 @@ def build_report(out: Path, *, fast: bool = False, workers: int | None = None, e
 
     start = time.perf_counter()
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SceneError(f"--out {out} exists and is not a folder.")
+    if reuse is not None and not Path(reuse).is_dir():
+        raise SceneError(f"--reuse {reuse} is not a folder (it should hold experiment folders such as kinematics/).")
     options = (("workers", "--workers", workers), ("executor", "--executor", executor if executor != "local" else None))
     sources = [obtain(p, out / "experiments", reuse=reuse, resume=resume, run_options=options) for p in plans(fast)]
     evidence = {s.plan.name: read_outputs(s) for s in sources}
@@ -96,12 +101,14 @@ def build_report(out: Path, *, fast: bool = False, workers: int | None = None, e
         fig = figures.get(target.figure)
         shown = target.figure if fig is not None and (fig.model or fig.paper) else ""
         used = [name for c in checks for name in (c.source or target.experiment).split()]
-        command = "; ".join(dict.fromkeys(commands[n] for n in used if n in commands))
-        rows.append(Row(target, checks, row_verdict(checks), shown, command or "none: no experiment measures it",
+        behind = "; ".join(dict.fromkeys(commands[n] for n in used if n in commands))
+        rows.append(Row(target, checks, row_verdict(checks), shown, behind or "none: no experiment measures it",
                         fast))
     args_text = command or shlex.join(["ca-river", "report", "--out", str(out)] + ["--fast"] * fast +
                                       (["--reuse", str(reuse)] if reuse else []) +
                                       (["--workers", str(workers)] if workers else []) +
                                       (["--executor", executor] if executor != "local" else []))
     header = _header(args_text, fast, sources, scene, time.perf_counter() - start)
+    counts = {v: sum(r.verdict == v for r in rows) for v in (MET, MISSED, NOT_MEASURABLE)}
+    header.insert(1, ("verdicts", f"{len(rows)} targets: " + ", ".join(f"{n} {v}" for v, n in counts.items())))
     return write_report(out, header, rows, figures)

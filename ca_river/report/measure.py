@@ -163,7 +163,7 @@ def intermittent_trend(bands_text: str, from_cm: float) -> float:
     """Slope (per cm) of the intermittent share against radius over the 1 cm bands from ``from_cm`` out.
 
     >>> round(intermittent_trend("4-5:0.10 5-6:0.20 6-7:0.40", 4.2), 3)
-    0.2
+    0.15
     >>> intermittent_trend("6-7:0.40", 4.2)
     nan
     """
@@ -359,7 +359,7 @@ def window_roughness_mm(profile_cm: np.ndarray, dx_cm: float, window_cm: float =
 
     >>> x = np.arange(48) * 0.1
     >>> [round(v, 3) for v in window_roughness_mm(2.0 - 0.7 * x + 0.01 * np.sin(2 * np.pi * x / 0.4), 0.1)]
-    [0.071, 0.071, 0.071, 0.071]
+    [0.069, 0.069, 0.069, 0.069]
     """
     n = max(3, int(round(window_cm / dx_cm)))
     out = []

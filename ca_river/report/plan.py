@@ -95,7 +95,8 @@ def plans(fast: bool) -> list[ExperimentPlan]:
                        _grid(flux_cm3_s=pd.fluxes, seed=pd.seeds),
                        "about a minute" if fast else "about 30 minutes on 2 cores"),
         ExperimentPlan("hele-shaw", "hele_shaw", "hele_shaw.csv",
-                       ("--fast",) * fast + ("--fluxes", join(hs_f), "--gaps", join(hs_w), "--seeds", join(hs_s)),
+                       ("--fast", "--duration", "60") * fast +   # 60 s: the 20 s of --fast show no transition
+                       ("--fluxes", join(hs_f), "--gaps", join(hs_w), "--seeds", join(hs_s)),
                        _grid(gap_cm=hs_w, flux_cm3_s=hs_f, seed=hs_s),
                        "about a minute" if fast else "about 15 minutes on 2 cores"),
     ]

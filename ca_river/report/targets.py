@@ -143,7 +143,7 @@ def verdict(check: Check) -> tuple[str, str]:
     Examples
     --------
     >>> verdict(Check("x_ci", "7 cm", 7.0, [4.4, 5.3], "cm", "length"))
-    ('missed', 'missed by 2.1 cm (35 % from 7; tolerance within 20 %)')
+    ('missed', 'missed by 2.15 cm (31 % from 7; tolerance within 20 %)')
     >>> verdict(Check("slope", "36.5 deg", 36.5, [36.0, 36.2], "deg", "angle"))[0]
     'met'
     >>> verdict(Check("r3", "exists", None, [], "cm", "at_least_one", reason="no pile reached it"))

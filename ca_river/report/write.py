@@ -47,6 +47,12 @@ def _verdict_class(v: str) -> str:
     return {"met": "met", "missed": "missed"}.get(v, "nm")
 
 
+def _used(rows: list[Row], figures: dict[str, Figure]) -> list[str]:
+    """The figures the rows name, and the error-against-run-time figure, in the figures' own order."""
+    named = {r.figure for r in rows if r.figure} | {"error_vs_runtime"}
+    return [key for key in figures if key in named]
+
+
 def html_report(header: list[tuple[str, str]], rows: list[Row], figures: dict[str, Figure]) -> str:
     """The whole HTML page: header table, one row per target, the figures and the tolerance table."""
     out = ["<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>ca_river report</title>",
@@ -66,7 +72,7 @@ def html_report(header: list[tuple[str, str]], rows: list[Row], figures: dict[st
                    f"<td class='verdict {_verdict_class(row.verdict)}'>{fast}{_esc(row.verdict)}</td>"
                    f"<td>{fig}</td><td><code>{_esc(row.command)}</code></td></tr>")
     out.append("</table><h2>Figures: the model beside the paper's analogue (drawn from its text)</h2>")
-    for key in sorted({r.figure for r in rows if r.figure} | {"error_vs_runtime"} & set(figures)):
+    for key in _used(rows, figures):
         f = figures[key]
         if f.model is None and f.paper is None:
             continue
@@ -116,7 +122,7 @@ def write_report(out: Path, header, rows: list[Row], figures: dict[str, Figure])
     """Write ``report.html``, ``report.md`` and ``figures/*.png`` into ``out``; return the two reports' paths."""
     out = Path(out)
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    used = sorted({r.figure for r in rows if r.figure} | ({"error_vs_runtime"} & set(figures)))
+    used = _used(rows, figures)
     files: dict[str, dict[str, str]] = {}
     for key in used:
         for label, png in (("model", figures[key].model), ("paper", figures[key].paper)):
