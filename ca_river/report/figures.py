@@ -157,7 +157,8 @@ def collect(evidence: dict, roughness: list[tuple[str, list[float]]]) -> dict[st
                                 "R3 join the per-flux means."),
         "top_views": Figure("top_views", "Continuous and intermittent piles (the paper's Fig. 2)",
                             fig(pd, "top_views.png"), None, "A snapshot in a continuous and one in an intermittent "
-                            "stretch (phase-diagram experiment)."),
+                            "stretch (phase-diagram experiment); the paper's reference piles are in the phase "
+                            "diagram's analogue."),
         "slope_vs_azimuth": Figure("slope_vs_azimuth", "Slope against azimuth in the river's frame (Fig. 3)",
                                    fig(kin, "slope_vs_azimuth.png"), paper_slope_vs_azimuth(),
                                    "Flank slope between 0.3 R and 0.8 R against the angle behind the river."),
@@ -170,7 +171,7 @@ def collect(evidence: dict, roughness: list[tuple[str, list[float]]]) -> dict[st
                                 paper_omega("t"), "Measured windows and slope -2/3."),
         "spatiotemporal": Figure("spatiotemporal", "Spatio-temporal diagram of the Hele-Shaw heap's foot (Fig. 9)",
                                  _read(_spatiotemporal(hs)), None, "The surface against the front plate at every "
-                                 "sample; x_ci marked."),
+                                 "sample; x_ci marked. The paper's text gives no values of its Fig. 9 to draw."),
         "hele_shaw": Figure("hele_shaw", "x_ci against F and w (Fig. 10)", fig(hs, "hele_shaw.png"),
                             paper_hele_shaw(), "One line per gap (seed means, seeds as dots); the paper's point."),
         "roughness": Figure("roughness", "Surface roughness of the Hele-Shaw heap (Fig. 11)",

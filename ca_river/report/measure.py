@@ -373,13 +373,15 @@ def window_roughness_mm(profile_cm: np.ndarray, dx_cm: float, window_cm: float =
 
 def heap_roughness(run) -> list[float]:
     """rms elevation (mm) per 12 mm window of a Hele-Shaw heap's last surface against the front plate
-    (what the camera saw), from the side wall to where the surface falls below the 0.5 cm reading line."""
+    (what the camera saw), from the heap's top (its highest cell: the slope begins there, the pour
+    lies between it and the wall) down to where the surface falls below the 0.5 cm reading line."""
     last = run.last_snapshot()
     surface = np.asarray(last["static_cm"], float)[:, 0]
+    top = int(np.argmax(surface))
     heap = np.nonzero(surface > 0.5)[0]
-    if heap.size < 6:
+    if heap.size < 6 or heap[-1] <= top:
         return []
-    return window_roughness_mm(surface[: heap[-1] + 1], float(last["dx_cm"]))
+    return window_roughness_mm(surface[top: heap[-1] + 1], float(last["dx_cm"]))
 
 
 def roughness_profiles(ev) -> list[tuple[str, list[float]]]:

@@ -90,7 +90,7 @@ def plans(fast: bool) -> list[ExperimentPlan]:
     out = [
         ExperimentPlan("kinematics", "kinematics", "kinematics.csv",
                        ("--fluxes", join(kin_f), "--seeds", join(kin_s), "--duration", f"{kin_t:g}"), kin_points,
-                       "about 3 minutes" if fast else "about 25 minutes on 2 cores (7 piles of 300 s)"),
+                       "about 4 minutes" if fast else "about 25 minutes on 2 cores (7 piles of 300 s)"),
         ExperimentPlan("phase-diagram", "phase_diagram", "phase_diagram.csv", ("--fast",) if fast else (),
                        _grid(flux_cm3_s=pd.fluxes, seed=pd.seeds),
                        "about a minute" if fast else "about 30 minutes on 2 cores"),
