@@ -133,6 +133,7 @@ def report(tmp_path_factory):
 
 def test_every_target_has_a_row_with_a_verdict_and_a_command(report):
     _, html_path, md_path = report
+    assert "experiments run: none, all reused" in md_path.read_text()   # the tiny folders stood for the plan
     page = _Page()
     page.feed(html_path.read_text())
     assert page.rows == [t.id for t in TARGETS]
@@ -189,6 +190,15 @@ def test_a_folder_of_another_plan_is_refused(tmp_path):
     folder.mkdir(parents=True)
     write_json(folder / report_plan.MANIFEST, {"args": ["--fluxes", "9"], "complete": True})
     with pytest.raises(SceneError, match="another plan"):
+        report_plan.obtain(plan, tmp_path / "experiments", reuse=None, resume=False, run_options=())
+
+
+def test_an_unfinished_folder_needs_resume(tmp_path):
+    plan = report_plan.plans(fast=True)[0]
+    folder = tmp_path / "experiments" / plan.folder
+    folder.mkdir(parents=True)
+    write_json(folder / report_plan.MANIFEST, {"args": list(plan.args), "complete": False})
+    with pytest.raises(SceneError, match="pass --resume"):
         report_plan.obtain(plan, tmp_path / "experiments", reuse=None, resume=False, run_options=())
 
 
