@@ -112,9 +112,9 @@ def _add_report_parser(sub, fmt) -> None:
                          formatter_class=fmt,
                          description="Run (or reuse) the experiments the comparison needs and write DIR/report.html "
                                      "(self-contained) and DIR/report.md: one row per target of targets.md with the "
-                                     "paper's value, the model's with its spread over seeds, a verdict from the "
+                                     "paper's value, the model's median with its spread over runs, a verdict from the "
                                      "tolerance table of ca_river/report/targets.py, the figure and the command.\n\n"
-                                     "Running time: --fast about 7 minutes on 2 busy cores; the full report runs four "
+                                     "Running time: --fast about 5 minutes on 2 busy cores; the full report runs four "
                                      "experiments, about 1.5 hours on 2 cores, unless --reuse finds them.",
                          epilog="examples:\n  ca-river report --out runs/report --fast\n"
                                 "  ca-river report --out docs/report --reuse docs   # from the committed experiments")
