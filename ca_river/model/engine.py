@@ -31,9 +31,12 @@ masks only with skipping; a term's arithmetic only when its rule key enables it.
 """
 
 
+import dataclasses
+
 import numpy as np
 import taichi as ti
 
+from ca_river.model.pool import POOL
 from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
 from ca_river.model.terms.blocks import ti_is_awake, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
@@ -87,6 +90,7 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
         raise SceneError(f"--arch {arch}: this machine has no working {BACKEND_NAMES[arch]} device "
                          f"(backends available here: {', '.join(['cpu'] + others)}); {BACKEND_HELP[arch]}, "
                          "or run with --arch cpu.")
+    POOL.forget()   # the old runtime's fields are gone with it
     _INITIALISED.update(key=key, arch=used)
     return used
 
@@ -130,52 +134,59 @@ def _speed(vx, vy):
 
 
 @ti.data_oriented
-class Engine:
-    """A lattice and its step kernel, compiled for one scene's rule flags.
+class EngineCore:
+    """The fields of a lattice and its compiled step, for one scene's compiled constants.
 
-    Parameters
-    ----------
-    params : Params
-        The scene's integer constants (:func:`ca_river.model.params.make_params`).
-
-    Examples
-    --------
-    >>> from ca_river.model.scene import resolve_scene
-    >>> from ca_river.model.params import make_params
-    >>> _ = init_taichi("cpu")
-    >>> eng = Engine(make_params(resolve_scene({"lattice": {"size_cm": 2.0}})))
-    >>> eng.advance(20)
-    >>> eng.mass_balance()["residual"]
-    0
+    :class:`Engine` is the public face; it takes a core from the pool
+    (:mod:`ca_river.model.pool`) when one of the same :func:`compile_key` is idle, so a
+    scene already compiled in this process runs without compiling again.
     """
 
     def __init__(self, params: Params):
-        self.p = p = params
+        p = params
+        self.key = compile_key(p)
         self._flags(p)
-        self.step_count = 0
-        self.seed_key = seed_key(p.seed)
         # small lattices on the CPU: several steps per launch, serial (same bits, fewer launches)
         on_cpu = str(ti.lang.impl.current_cfg().arch).split(".")[-1] in ("x64", "arm64")
         self.serial = on_cpu and p.nx * p.ny <= p.serial_max_cells
-        # every field of this engine in one SNode tree, freed with the engine: Taichi holds a
+        # every field of this core in one SNode tree, freed with the core: Taichi holds a
         # bounded number of trees per process, and a process that built a few dozen engines
         # (a test session, the stability experiment) crashed when it ran out of them
         builder = ti.FieldsBuilder()
+        before = set(vars(self))
         self._state_fields(p, builder)
         self._jet_fields(p, builder)
         self._counter_fields(builder)
         if self.serial:
             self.inject_table = _place(builder, ti.i64, (SERIAL_CHUNK + 1,))   # the funnel's quanta by step
+        self._field_names = sorted(set(vars(self)) - before)
         self._tree = builder.finalize()
-        self._initial_values(p)
+        self._used = False
 
-    def __del__(self):
-        tree = getattr(self, "_tree", None)
+    def reset(self, params: Params) -> None:
+        """Start the scene ``params`` (of this core's compile key): every field as a new engine's."""
+        assert compile_key(params) == self.key, "a core runs only scenes of its own compile key"
+        if self._used:
+            for name in self._field_names:
+                getattr(self, name).fill(0)
+        self._used = True
+        self.p = params
+        self.step_count = 0
+        self.seed_key = seed_key(params.seed)
+        self.hash_key[None] = self.seed_key   # read at run time: seeds share one compiled core
+        self._initial_values(params)
+
+    def destroy(self) -> None:
+        """Free the fields' SNode tree (the pool calls this for a core it drops)."""
+        tree, self._tree = getattr(self, "_tree", None), None
         if tree is not None:
             try:
                 tree.destroy()
             except Exception:   # the runtime was reset (ti.init) since: its trees are gone already
                 pass
+
+    def __del__(self):
+        self.destroy()
 
     def _flags(self, p: Params) -> None:
         """Which optional terms and fields this scene compiles."""
@@ -220,6 +231,7 @@ class Engine:
         # cell-steps where gravity would have pushed a layer past vmax (the speed cap that sets dt)
         (self.step_out, self.step_in, self.total_out, self.total_in, self.step_cap,
          self.total_cap) = (_place(builder, ti.i64, ()) for _ in range(6))
+        self.hash_key = _place(builder, ti.u32, ())   # the seed's key of the counter hash
 
     def _initial_values(self, p: Params) -> None:
         """The fields that do not start at zero: Phi0's scatter, the wall, the jet, the blocks."""
@@ -486,3 +498,59 @@ class Engine:
         injected, outflow = self.counters()
         return {"injected": injected, "on_lattice": on, "outflow": outflow,
                 "residual": injected - on - outflow}
+
+
+#: Params the kernels do not compile in (the funnel's schedule, the physical scales, and the
+#: seed, which they read from a field): scenes that differ only in these share one core.
+_HOST_ONLY = frozenset({"seed", "dx_cm", "q_cm", "dt_s", "quanta_volume_cm3", "inject_rate", "pour_steps", "vmax_cm_s",
+                        "salt_speed_cm_s"})
+
+
+def compile_key(p: Params) -> tuple:
+    """Everything of ``p`` that the kernels compile in: the flags, the integer constants, the
+    shapes and which host arrays exist. Two scenes of one key run on one compiled core."""
+    scalars = tuple((f.name, getattr(p, f.name)) for f in dataclasses.fields(p)
+                    if f.name not in _HOST_ONLY and not isinstance(getattr(p, f.name), np.ndarray))
+    return scalars + (("jet_cells", len(p.jet_cells)), ("jet_weight_total", p.jet_weight_total))
+
+
+class Engine:
+    """A lattice and its step kernel, compiled for one scene's rule flags.
+
+    Parameters
+    ----------
+    params : Params
+        The scene's integer constants (:func:`ca_river.model.params.make_params`).
+
+    Examples
+    --------
+    >>> from ca_river.model.scene import resolve_scene
+    >>> from ca_river.model.params import make_params
+    >>> _ = init_taichi("cpu")
+    >>> eng = Engine(make_params(resolve_scene({"lattice": {"size_cm": 2.0}})))
+    >>> eng.advance(20)
+    >>> eng.mass_balance()["residual"]
+    0
+    """
+
+    def __init__(self, params: Params):
+        core = POOL.take(compile_key(params), lambda: EngineCore(params))
+        core.reset(params)
+        object.__setattr__(self, "_core", core)
+
+    def __del__(self):
+        core = self.__dict__.get("_core")
+        if core is not None:
+            try:
+                POOL.give(core)   # the next engine of this compile key runs on it without compiling
+            except Exception:     # interpreter shutdown
+                pass
+
+    # the core's fields, flags and methods are the engine's
+    def __getattr__(self, name):
+        if name == "_core":
+            raise AttributeError(name)
+        return getattr(self._core, name)
+
+    def __setattr__(self, name, value):
+        setattr(self._core, name, value)

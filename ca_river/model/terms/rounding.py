@@ -32,7 +32,7 @@ def ti_draw(eng: ti.template(), step, i, j):
     cell_i = i
     if ti.static(eng.p.mirror):
         cell_i = eng.p.nx - 1 - i
-    x = ti_hash32(ti.u32(eng.seed_key), step, cell_i * eng.p.ny + j)
+    x = ti_hash32(eng.hash_key[None], step, cell_i * eng.p.ny + j)
     u = ti.cast(x >> ti.u32(8), ti.i64) << 4
     start = ti.cast(x & ti.u32(7), ti.i32)
     sense = 1 - 2 * ti.cast((x >> ti.u32(3)) & ti.u32(1), ti.i32)

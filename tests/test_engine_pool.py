@@ -1,0 +1,48 @@
+"""An engine that takes over a freed engine's compiled core runs exactly as a new one."""
+
+import numpy as np
+
+from ca_river.model.engine import compile_key
+from ca_river.model.pool import POOL
+from conftest import SMALL, build
+
+
+def _final(eng, steps=300):
+    eng.advance(steps)
+    return eng.state(), eng.counters(), eng.speed_cap_hits(), eng.step_count
+
+
+def test_a_reused_core_gives_the_bits_of_a_new_one():
+    first = build(SMALL + ["run.seed=3", "source.flux_cm3_s=1.0"])
+    first.advance(200)                    # a dirty core: a grown pile, counters, awake blocks
+    other = ["run.seed=4", "source.flux_cm3_s=0.5"]
+    fresh = build(SMALL + other)          # `first` is alive, so this one gets a core of its own
+    assert fresh._core is not first._core
+    assert compile_key(fresh.p) == compile_key(first.p), "seed and flux are read at run time"
+    expected = _final(fresh)
+    core = first._core
+    del first                             # its core goes back to the pool ...
+    reused = build(SMALL + other)         # ... and the next engine of its key takes it
+    assert reused._core is core
+    got = _final(reused)
+    for key in expected[0]:
+        assert np.array_equal(got[0][key], expected[0][key]), key
+    assert got[1:] == expected[1:]
+
+
+def test_a_core_serves_one_live_engine_at_a_time():
+    a = build(SMALL)
+    b = build(SMALL)
+    assert a._core is not b._core
+    a.advance(50)
+    assert b.step_count == 0 and b.state()["mobile"].sum() == 0
+
+
+def test_a_scene_with_other_compiled_constants_gets_another_core():
+    a = build(SMALL)
+    key = compile_key(a.p)
+    core = a._core
+    del a
+    b = build(SMALL + ["material.stop_angle_deg=31"])
+    assert compile_key(b.p) != key and b._core is not core
+    assert any(c is core for c in POOL._idle.values()), "the freed core waits in the pool"
