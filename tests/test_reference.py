@@ -19,21 +19,28 @@ HELE_SHAW = ["boundary.kind=hele_shaw", "lattice.size_cm=3", "boundary.gap_cm=0.
              "material.saltation_cm=0",   # as the built-in scene: the grains land on the heap's top
              "observe.river=false"]
 
+#: The scenes both tests step, each compiled once: an engine freed by one test leaves its
+#: compiled core to the next engine of the same scene (ca_river.model.pool).
 SCENES = {
     "bcii_model": ["lattice.size_cm=3", "source.flux_cm3_s=1.0"],
     "bcii_mirrored": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "run.mirror=true"],
-    "bcii_floor_rounding": BASE + ["rules.random=false"],
-    "box": BASE + ["boundary.kind=box"],
-    "bci": BASE + ["boundary.kind=bci", "boundary.radius_cm=1"],
+    "bci_floor_rounding": BASE + ["boundary.kind=bci", "boundary.radius_cm=1", "rules.random=false"],
+    "box_bare": BASE + ["boundary.kind=box", "rules.directional=false", "rules.thin_friction=false",
+                        "rules.rest_static=false"],
     **{f"preset_{name}": BASE + [f"rules.preset={name}"] for name in data.names("rules")},
     "no_river_terms": BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0",
                               "rules.erosion=0"],
     "erosion_without_thick": BASE + ["rules.thick_cm=0"],
-    "coulomb_no_rest_static": BASE + ["rules.thin_friction=false", "rules.rest_static=false"],
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
+    # random states only: flying layers pass vmax (on a grown heap no grain is in flight at step 400)
+    "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],
 }
+GROWN_PILE_SCENES = [name for name in SCENES if name != "hele_shaw_wall_friction_saltation"]
+#: The scenes stepped from random states too.
+RANDOM_STATE_SCENES = ["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
+                       "no_river_terms", "preset_wide_saltation"]
 
 #: The engine's scratch fields, in the order the passes write them.
 _PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),
@@ -80,7 +87,7 @@ def _step_both_and_compare(eng, ref, steps):
 ALL_IN_FLIGHT = {"preset_wide_saltation"}
 
 
-@pytest.mark.parametrize("name", list(SCENES))
+@pytest.mark.parametrize("name", GROWN_PILE_SCENES)
 def test_reference_matches_engine_on_a_grown_pile(name):
     eng = build(SCENES[name])
     eng.advance(400)
@@ -125,17 +132,9 @@ def _random_state(p, rng):
     return {k: v.astype(np.int32) for k, v in state.items()}
 
 
-@pytest.mark.parametrize("sets", [
-    BASE,
-    BASE + ["boundary.kind=bci", "boundary.radius_cm=1", "rules.random=false"],
-    BASE + ["boundary.kind=box", "rules.directional=false", "rules.thin_friction=false",
-            "rules.rest_static=false"],
-    HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],   # flying layers pass vmax
-    BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0"],
-    BASE + ["rules.preset=wide_saltation"],
-], ids=["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw", "no_river_terms", "wide_saltation"])
-def test_reference_matches_engine_from_a_random_state(sets):
-    eng = build(sets)
+@pytest.mark.parametrize("name", RANDOM_STATE_SCENES)
+def test_reference_matches_engine_from_a_random_state(name):
+    eng = build(SCENES[name])
     p = eng.p
     state = _random_state(p, np.random.default_rng(20261212))
     eng.load_state(state)

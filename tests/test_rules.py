@@ -8,6 +8,14 @@ from ca_river.experiments.stability import max_static_slope
 from conftest import SMALL, build, steps_for
 
 
+def _final(sets, seconds=None, steps=None):
+    """(state, counters) of a scene run ``seconds`` (or ``steps`` steps); the engine is freed on
+    return, so the next engine of its compiled constants reuses its core (no compile)."""
+    eng = build(sets)
+    eng.advance(steps if steps is not None else steps_for(eng, seconds))
+    return eng.state(), eng.counters()
+
+
 def test_no_static_slope_above_rest_angle_after_relaxing():
     eng = build(SMALL + ["source.pour_s=4"])
     eng.advance(steps_for(eng, 4.0))
@@ -66,12 +74,8 @@ def test_symmetric_scene_stays_symmetric_under_the_lattice_group():
 def test_reflected_random_field_gives_the_mirror_image_bit_for_bit(sets):
     # randomness on (rounding draws, rounding order, scatter of Phi0, saltation): reflecting the
     # random fields about x = 0 must give the mirrored run exactly, so no rule has a handedness
-    runs = []
-    for mirror in ("false", "true"):
-        eng = build(["lattice.size_cm=3", "source.flux_cm3_s=1.0", "run.seed=5", f"run.mirror={mirror}"] + sets)
-        eng.advance(steps_for(eng, 3.0))
-        runs.append((eng.state(), eng.counters()))
-    (a, ca), (b, cb) = runs
+    (a, ca), (b, cb) = (_final(["lattice.size_cm=3", "source.flux_cm3_s=1.0", "run.seed=5", f"run.mirror={mirror}"]
+                               + sets, seconds=3.0) for mirror in ("false", "true"))
     assert ca == cb
     assert a["mobile"].sum() > 0 and not np.array_equal(a["static"], a["static"][::-1, :])
     for key in a:
@@ -80,12 +84,7 @@ def test_reflected_random_field_gives_the_mirror_image_bit_for_bit(sets):
 
 
 def test_seeded_runs_repeat_bit_for_bit_and_seeds_differ():
-    def final(seed):
-        eng = build(SMALL + [f"run.seed={seed}"])
-        eng.advance(800)
-        return eng.state()
-
-    a, b, c = final(3), final(3), final(4)
+    (a, _), (b, _), (c, _) = (_final(SMALL + [f"run.seed={seed}"], steps=800) for seed in (3, 3, 4))
     for key in a:
         assert np.array_equal(a[key], b[key])
     assert not np.array_equal(a["static"], c["static"])

@@ -70,8 +70,10 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
     if _INITIALISED.get("key") == key:
         return _INITIALISED["arch"]
     archs = {"cpu": ti.cpu, "vulkan": ti.vulkan, "cuda": ti.cuda, "auto": None}
+    # the disk cache of compiled kernels: Taichi's default cap (100 MB) is less than the test
+    # suite's kernels, so it evicted as it went (it sat at 106 MB)
     kwargs = dict(default_ip=ti.i32, default_fp=ti.f32, fast_math=False, offline_cache=True,
-                  log_level=ti.ERROR, random_seed=0)
+                  offline_cache_max_size_of_files=1 << 30, log_level=ti.ERROR, random_seed=0)
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
     import contextlib
@@ -145,6 +147,7 @@ class EngineCore:
     def __init__(self, params: Params):
         p = params
         self.key = compile_key(p)
+        self.cells = p.nx * p.ny
         self._flags(p)
         # small lattices on the CPU: several steps per launch, serial (same bits, fewer launches)
         on_cpu = str(ti.lang.impl.current_cfg().arch).split(".")[-1] in ("x64", "arm64")
@@ -173,7 +176,8 @@ class EngineCore:
         self.p = params
         self.step_count = 0
         self.seed_key = seed_key(params.seed)
-        self.hash_key[None] = self.seed_key   # read at run time: seeds share one compiled core
+        self.hash_key[None] = self.seed_key
+        self.mirrored[None] = int(params.mirror)
         self._initial_values(params)
 
     def destroy(self) -> None:
@@ -231,7 +235,10 @@ class EngineCore:
         # cell-steps where gravity would have pushed a layer past vmax (the speed cap that sets dt)
         (self.step_out, self.step_in, self.total_out, self.total_in, self.step_cap,
          self.total_cap) = (_place(builder, ti.i64, ()) for _ in range(6))
-        self.hash_key = _place(builder, ti.u32, ())   # the seed's key of the counter hash
+        # read at run time, so seeds and mirrors share a compiled core; i64 like the counters: a
+        # 4-byte 0-D field beside them corrupted the state on the software Vulkan device
+        self.hash_key = _place(builder, ti.i64, ())   # the seed's key of the counter hash
+        self.mirrored = _place(builder, ti.i64, ())   # 1: the random fields reflected about x = 0 (run.mirror)
 
     def _initial_values(self, p: Params) -> None:
         """The fields that do not start at zero: Phi0's scatter, the wall, the jet, the blocks."""
@@ -501,8 +508,9 @@ class EngineCore:
 
 
 #: Params the kernels do not compile in (the funnel's schedule, the physical scales, and the
-#: seed, which they read from a field): scenes that differ only in these share one core.
-_HOST_ONLY = frozenset({"seed", "dx_cm", "q_cm", "dt_s", "quanta_volume_cm3", "inject_rate", "pour_steps", "vmax_cm_s",
+#: seed and the mirror, which they read from fields): scenes that differ only in these share
+#: one core.
+_HOST_ONLY = frozenset({"seed", "mirror", "dx_cm", "q_cm", "dt_s", "quanta_volume_cm3", "inject_rate", "pour_steps", "vmax_cm_s",
                         "salt_speed_cm_s"})
 
 

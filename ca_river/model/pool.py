@@ -17,19 +17,22 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 
-#: Idle cores kept in all (each holds one lattice's fields).
-MAX_IDLE = 6
+#: Idle cores kept at most, and their lattice cells at most in all (a core holds about
+#: 100 bytes of fields per cell: 2**20 cells are about 100 MB).
+MAX_IDLE = 32
+MAX_IDLE_CELLS = 1 << 20
 
 
 class CorePool:
-    """Idle cores by compile key, the oldest dropped (and destroyed) beyond ``max_idle``.
+    """Idle cores by compile key, the oldest dropped (and destroyed) beyond ``max_idle`` cores
+    or ``max_cells`` cells.
 
-    A core is any object with a ``key`` attribute and a ``destroy()`` method.
+    A core is any object with a ``key`` attribute, a ``cells`` count and a ``destroy()`` method.
 
     Examples
     --------
     >>> class Core:
-    ...     def __init__(self, key): self.key = key
+    ...     def __init__(self, key): self.key, self.cells = key, 100
     ...     def destroy(self): pass
     >>> pool = CorePool()
     >>> made = pool.take("scene A", lambda: Core("scene A"))     # none idle: made
@@ -40,8 +43,8 @@ class CorePool:
     True
     """
 
-    def __init__(self, max_idle: int = MAX_IDLE):
-        self.max_idle = max_idle
+    def __init__(self, max_idle: int = MAX_IDLE, max_cells: int = MAX_IDLE_CELLS):
+        self.max_idle, self.max_cells = max_idle, max_cells
         self.generation = 0      # counts Taichi runtimes: a core of an older one is dead
         self._idle: OrderedDict[int, object] = OrderedDict()
 
@@ -60,7 +63,8 @@ class CorePool:
         if getattr(core, "generation", None) != self.generation:
             return
         self._idle[id(core)] = core
-        while len(self._idle) > self.max_idle:
+        while self._idle and (len(self._idle) > self.max_idle
+                              or sum(c.cells for c in self._idle.values()) > self.max_cells):
             _, oldest = self._idle.popitem(last=False)
             oldest.destroy()
 

@@ -30,13 +30,14 @@ _SCALE = VEL_ONE << 16
 def ti_draw(eng: ti.template(), step, i, j):
     """(offset u, rank of each neighbour in this cell's rounding order) for this step."""
     cell_i = i
-    if ti.static(eng.p.mirror):
+    mirrored = eng.mirrored[None] != 0     # read at run time: a run and its mirror share one compiled core
+    if mirrored:
         cell_i = eng.p.nx - 1 - i
-    x = ti_hash32(eng.hash_key[None], step, cell_i * eng.p.ny + j)
+    x = ti_hash32(ti.cast(eng.hash_key[None], ti.u32), step, cell_i * eng.p.ny + j)
     u = ti.cast(x >> ti.u32(8), ti.i64) << 4
     start = ti.cast(x & ti.u32(7), ti.i32)
     sense = 1 - 2 * ti.cast((x >> ti.u32(3)) & ti.u32(1), ti.i32)
-    if ti.static(eng.p.mirror):     # x -> -x takes compass place a to 4 - a and reverses the sense
+    if mirrored:     # x -> -x takes compass place a to 4 - a and reverses the sense
         start = (4 - start) & 7
         sense = -sense
     rank = ti.Vector([0] * 8)
