@@ -33,11 +33,6 @@ SCENES = {
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
-    # terms/feed.py (research, off by default): each value of rules.feed_holds
-    "hele_shaw_feed": HELE_SHAW + ["material.feed_flux_cm2_s=0.05"],
-    "hele_shaw_feed_above_phi1": HELE_SHAW + ["material.feed_flux_cm2_s=0.05", "rules.feed_holds=above_phi1"],
-    "hele_shaw_deposition": HELE_SHAW + ["rules.deposition=0.1"],   # terms/deposition.py (research)
-    "hele_shaw_feed_at_rest": HELE_SHAW + ["material.feed_flux_cm2_s=0.01", "rules.feed_holds=at_rest"],
 }
 
 #: The engine's scratch fields, in the order the passes write them.

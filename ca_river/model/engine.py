@@ -6,8 +6,7 @@ State per cell (all integers, see :mod:`ca_river.model.params` for the units):
 - ``static``: static height (quanta);
 - ``mobile``: the rolling layer's thickness (quanta);
 - ``vel_x``, ``vel_y``: the rolling layer's velocity (its directional memory);
-- ``flight`` (only with saltation): steps a landing grain still flies before it can settle;
-- ``fed`` (only with ``material.feed_flux_cm2_s``): quanta gathered last step (:mod:`~.terms.feed`).
+- ``flight`` (only with saltation): steps a landing grain still flies before it can settle.
 
 One step is five passes, each a parallel loop in which a cell writes only itself (gather
 form), so no result depends on the order cells are visited and no atomics touch the
@@ -38,10 +37,8 @@ import taichi as ti
 from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
 from ca_river.model.terms.blocks import ti_is_awake, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
-from ca_river.model.terms.deposition import ti_pond_rate
 from ca_river.model.terms.erosion import ti_lifted
 from ca_river.model.terms.failure import ti_fails, ti_released
-from ca_river.model.terms.feed import ti_held, ti_received
 from ca_river.model.terms.friction import ti_bounded, ti_brake
 from ca_river.model.terms.gather import ti_gather
 from ca_river.model.terms.gravity import ti_gained_speed
@@ -191,7 +188,6 @@ class Engine:
         self.counts_outflow = self.open_edge or self.open_far_end
         self.use_wall_friction = p.wall_friction_slope > 0
         self.use_skip = p.skip_frozen
-        self.use_feed = p.feed_q16 > 0
 
     def _state_fields(self, p: Params, builder) -> None:
         n = (p.nx, p.ny)
@@ -203,8 +199,6 @@ class Engine:
         if self.use_flight:
             self.flight = _place(builder, ti.i32, n)
             self.flight2 = _place(builder, ti.i32, n)
-        if self.use_feed:
-            self.fed = _place(builder, ti.i32, n)      # terms/feed.py: quanta gathered last step
         if self.use_noise:
             self.rest_slope = _place(builder, ti.i64, n)
         if self.use_wall:
@@ -315,15 +309,8 @@ class Engine:
                 slow = self._is_slow(i, j)
                 thick = ti_is_thick(self.p, mc)
                 at_rest = self.vel_x[i, j] == 0 and self.vel_y[i, j] == 0
-                held = False
-                if ti.static(self.use_feed):
-                    held = ti_held(self.p, self.fed[i, j], thick, at_rest)
-                if slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick, at_rest,
-                                                                  held):
+                if slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick, at_rest):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
-                    if ti.static(self.p.deposition_q16 > 0):
-                        if thick and not at_rest:   # a moving thick layer settles only in a pond
-                            dep = ti.cast(ti_pond_rate(self.p, mc, surface, dep), ti.i32)
                     h_new = hc + dep
                     m_new = mc - dep
                 if ti.static(self.p.erosion_q16 > 0):
@@ -400,8 +387,6 @@ class Engine:
     def _gather(self, i, j):
         """Pass 3: collect the shares sent here, with their momentum and flight."""
         mass, vx, vy, fly = ti_gather(self, i, j)
-        if ti.static(self.use_feed):
-            self.fed[i, j] = ti_received(self, i, j)
         if ti.static(self.use_skip):
             if mass > 0 or self.mobile2[i, j] > 0 or self.static2[i, j] != self.static[i, j]:
                 ti_wake_around(self, i, j)
@@ -464,8 +449,6 @@ class Engine:
                "vel_x": self.vel_x.to_numpy(), "vel_y": self.vel_y.to_numpy()}
         if self.use_flight:
             out["flight"] = self.flight.to_numpy()
-        if self.use_feed:
-            out["fed"] = self.fed.to_numpy()
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
@@ -479,8 +462,6 @@ class Engine:
         self.vel_y.from_numpy(state.get("vel_y", np.zeros_like(state["static"])).astype(np.int32))
         if self.use_flight:
             self.flight.from_numpy(state.get("flight", np.zeros_like(state["static"])).astype(np.int32))
-        if self.use_feed:
-            self.fed.from_numpy(state.get("fed", np.zeros_like(state["static"])).astype(np.int32))
 
     def counters(self) -> tuple[int, int]:
         """(injected, outflow) quanta since the start."""

@@ -44,10 +44,6 @@ INV_DIST = [round(SLOPE_ONE / math.hypot(di, dj)) for di, dj in STENCIL]
 COMPASS8 = [round(math.degrees(math.atan2(dj, di)) / 45.0) % 8 for di, dj in NEIGH8]
 
 
-#: rules.feed_holds (terms/feed.py): which slow layers a feed above q_min keeps mobile
-FEED_MODES = {"above_phi1": 1, "all": 2, "at_rest": 3}
-
-
 def seed_key(seed: int) -> int:
     """The 32-bit key the counter hash mixes with step and cell (shared by engine and reference).
 
@@ -101,9 +97,6 @@ class Params:
     erosion_q16: int = 0              # erosion rate per step, fixed point / 65536
     thick_quanta: int = 0             # layers thicker than this settle only below Phi1 (and alone erode); 0: off
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
-    feed_q16: int = 0                 # terms/feed.py: q_min in 1/65536 quanta per step per cell width; 0: off
-    deposition_q16: int = 0           # terms/deposition.py: pond deposition rate of thick layers / 65536; 0: off
-    feed_mode: int = 0                # terms/feed.py: which layers the feed holds (FEED_MODES of rules.feed_holds)
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
     serial_max_cells: int = 0         # lattices up to this many cells step serially, several steps per launch (CPU)
     # host arrays
@@ -181,9 +174,6 @@ def make_params(scene: dict) -> Params:
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
-        # a flux per cell width q (cm^2/s) crosses q dt / (q_cm dx) quanta per step; at least 1 when on
-        feed_q16=max(1, round(mat["feed_flux_cm2_s"] * dt / (q_cm * dx) * 65536)) if mat["feed_flux_cm2_s"] > 0 else 0,
-        feed_mode=FEED_MODES[rules["feed_holds"]], deposition_q16=round(rules["deposition"] * 65536),
     )
     if p.quenched_noise:
         rng = np.random.default_rng([p.seed, 0x5EED])

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from ca_river.model.params import NEIGH8, Params, seed_key
-from ca_river.model.terms import deposition, erosion, failure, feed, friction, gather, gravity, rounding, settling, source, transport
+from ca_river.model.terms import erosion, failure, friction, gather, gravity, rounding, settling, source, transport
 from ca_river.model.terms.boundaries import Masks, pad
 from ca_river.model.terms.intmath import dilute, isqrt
 from ca_river.model.terms.survey import survey
@@ -75,7 +75,6 @@ class ReferenceStepper:
         self.p = p = params
         self.shape = shape = (p.nx, p.ny)
         self.use_flight = bool(p.saltation)
-        self.use_feed = p.feed_q16 > 0
         self.counts_outflow = p.boundary in ("bcii", "hele_shaw")
         self.key = seed_key(p.seed)
         self.masks = Masks(p)
@@ -90,7 +89,6 @@ class ReferenceStepper:
         zero = np.zeros(shape, dtype=np.int64)
         self.static, self.mobile, self.vel_x, self.vel_y = zero.copy(), zero.copy(), zero.copy(), zero.copy()
         self.flight = zero.copy() if self.use_flight else None
-        self.fed = zero.copy() if self.use_feed else None
         self.total_in = 0
         self.total_out = 0
         self.total_cap = 0          # cell-steps where the speed cap vmax bound (a diagnostic)
@@ -114,15 +112,12 @@ class ReferenceStepper:
         self.vel_y = np.array(state.get("vel_y", zeros), dtype=np.int64)
         if self.use_flight:
             self.flight = np.array(state.get("flight", zeros), dtype=np.int64)
-        if self.use_feed:
-            self.fed = np.array(state.get("fed", zeros), dtype=np.int64)
         for name in self._fields():
             if getattr(self, name).shape != self.shape:
                 raise ValueError(f"state[{name!r}] has shape {getattr(self, name).shape}, not {self.shape}")
 
     def _fields(self) -> list[str]:
-        return (["static", "mobile", "vel_x", "vel_y"] + (["flight"] if self.use_flight else [])
-                + (["fed"] if self.use_feed else []))
+        return ["static", "mobile", "vel_x", "vel_y"] + (["flight"] if self.use_flight else [])
 
     def state(self) -> dict[str, np.ndarray]:
         """The lattice state as ``np.int32`` arrays, the same keys as ``Engine.state()``."""
@@ -178,8 +173,6 @@ class ReferenceStepper:
                "vel_x": np.where(active, vx_new, vel_x), "vel_y": np.where(active, vy_new, vel_y)}
         if self.use_flight:
             new["flight"] = np.where(active, fly_new, self.flight)
-        if self.use_feed:
-            new["fed"] = np.where(active, feed.received(self.masks, shares), self.fed)
         step_in = source.pour(self.p, self.p.injected_by_step(step_index), self.p.injected_by_step(step_index + 1),
                               new["mobile"], new["vel_x"], new["vel_y"], new.get("flight"))      # 4
         self.scratch = {"static2": h2, "mobile2": m2, "surf": surface, "vel2_x": vel2_x, "vel2_y": vel2_y,
@@ -202,11 +195,8 @@ class ReferenceStepper:
         landed = (self.flight <= 0) if self.use_flight else True
         thick = settling.is_thick(p, m)
         at_rest = (self.vel_x == 0) & (self.vel_y == 0)
-        held = feed.held(p, self.fed, thick, at_rest) if self.use_feed else np.zeros(self.shape, dtype=bool)
-        stop = layer & slow & landed & settling.settles(p, m, surface, steepest, rest, thick, at_rest, held)
+        stop = layer & slow & landed & settling.settles(p, m, surface, steepest, rest, thick, at_rest)
         dep = settling.deposit(m, capacity)
-        if p.deposition_q16 > 0:   # a moving thick layer settles only in a pond
-            dep = np.where(thick & ~at_rest, deposition.pond_rate(p, m, surface, dep), dep)
         h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
         if p.erosion_q16 > 0:
             ero = np.where(layer, erosion.lifted(p, h, m, steepest, room, slow, thick), 0)

@@ -74,7 +74,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "restitution": Key(0.35, float, "-", "share of the impact speed a grain keeps when it bounces", 0.0, 1.0),
         "h_stop_cm": Key(0.04, float, "cm", "thin-layer scale c of h_stop(s) = c (tan Phi0 - s)/(s - tan Phi1) (about two grains): a slow layer thinner than h_stop(slope) stops", 0.0, 10.0),
         "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain)", 0.0, 1e3),
-        "feed_flux_cm2_s": Key(0.0, float, "cm^2/s", "research term (issue 14): a slow layer that gathered at least this flux per cell width from its neighbours in the last step is held mobile above Phi1 (rules.feed_holds says which layers); 0: off, nothing compiled", 0.0, 1e3),
     },
     "boundary": {
         "kind": Key("bcii", str, "-", "bcii: open table; bci: closed cylinder; box: closed square; hele_shaw: a quasi-2D cell (a flat base lattice.size_cm long, a vertical side wall at x = 0, two glass plates boundary.gap_cm apart, the far end open)", choices=("bcii", "bci", "box", "hele_shaw")),
@@ -95,8 +94,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "flow_exponent": Key(2, int, "-", "the transport weights are (slope + inertia term)^p: p = 2 concentrates the flow on the steepest path (flow concentration), p = 1 is multiple-flow-direction", 1, 2),
         "erosion": Key(0.1, float, "1/step", "BCRE exchange for moving layers: a layer faster than stop_speed on a bed steeper than Phi1 lifts erosion * m * (tan s - tan Phi1) / tan Phi1 of its bed per step (at most the excess over Phi1), so a river digs its bed towards Phi1; 0: off", 0.0, 1.0),
         "thick_cm": Key(0.02, float, "cm", "frozen-side protection: a slow layer thicker than this settles only where its free surface is below Phi1 (rest_static and thin_layer stopping up to Phi0 apply to thinner layers only), and with rules.erosion only layers thicker than this erode; 0: off", 0.0, 10.0),
-        "feed_holds": Key("all", str, "-", "research term (issue 14, with material.feed_flux_cm2_s): which slow layers the feed holds mobile: all (every slow layer, a pond below Phi1 too), above_phi1 (exempt from the at-rest and thin-layer clauses only), at_rest (only thick layers come to a full stop)", choices=("all", "above_phi1", "at_rest")),
-        "deposition": Key(0.0, float, "1/step", "research term (issue 14): a slow, moving layer thicker than rules.thick_cm whose free surface is below Phi1 deposits only deposition * m * (tan Phi1 - tan s) / tan Phi1 per step (at least one quantum), not its whole depth (the BCRE exchange below Phi1); 0: off, nothing compiled", 0.0, 1.0),
         "inertia": Key(2.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1)", 0.0, 100.0),
         "quenched_noise_deg": Key(0.5, float, "deg", "half-width of the cell-to-cell scatter of Phi0", 0.0, 5.0),
         "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),

@@ -16,10 +16,6 @@ layer that has come to a full stop (v = 0) is held by static friction like a thi
 without that, thick layers stopped by friction on slopes between Phi1 and Phi0 stayed
 mobile at zero speed for ever (session 4: 71 cells of a 3 cm pile, 3 s after the pour).
 
-A layer the feed holds (``held``, :mod:`~.feed`, research term, off by default) does not
-settle by the at-rest and thin-layer clauses (and, with ``rules.feed_holds = all``, not as
-a pond either).
-
 A settling layer deposits min(m, max(capacity, 0)): never so much that the bed becomes
 steeper than its own Phi0.
 """
@@ -38,17 +34,14 @@ def ti_is_thick(p: ti.template(), mc):
 
 
 @ti.func
-def ti_settles(p: ti.template(), mc, surface, steepest, rest, thick, at_rest, held):
-    """Whether a slow, landed layer of ``mc`` quanta settles (``at_rest``: its velocity is 0;
-    ``held``: the feed keeps it mobile above Phi1)."""
+def ti_settles(p: ti.template(), mc, surface, steepest, rest, thick, at_rest):
+    """Whether a slow, landed layer of ``mc`` quanta settles (``at_rest``: its velocity is 0)."""
     stop = surface < ti.i64(p.stop_slope)
-    if ti.static(p.feed_mode == 2):
-        stop = stop and not held
     if ti.static(p.rest_static):
-        if ti.min(surface, steepest) <= rest and (at_rest or not thick) and not held:
+        if ti.min(surface, steepest) <= rest and (at_rest or not thick):
             stop = True
     if ti.static(p.thin_layer):
-        if not stop and surface < rest and not thick and not held:
+        if not stop and surface < rest and not thick:
             stop = ti.i64(mc) * (surface - ti.i64(p.stop_slope)) < ti.i64(p.h_stop_quanta) * (rest - surface)
     return stop
 
@@ -62,15 +55,13 @@ def is_thick(p, m):
     return m > p.thick_quanta if p.thick_quanta > 0 else np.zeros(m.shape, dtype=bool)
 
 
-def settles(p, m, surface, steepest, rest, thick, at_rest, held):
+def settles(p, m, surface, steepest, rest, thick, at_rest):
     """:func:`ti_settles` for every cell."""
     stop = surface < p.stop_slope
-    if p.feed_mode == 2:
-        stop = stop & ~held
     if p.rest_static:
-        stop = stop | ((np.minimum(surface, steepest) <= rest) & (at_rest | ~thick) & ~held)
+        stop = stop | ((np.minimum(surface, steepest) <= rest) & (at_rest | ~thick))
     if p.thin_layer:
-        thin = ~stop & (surface < rest) & ~thick & ~held
+        thin = ~stop & (surface < rest) & ~thick
         stop = np.where(thin, m * (surface - p.stop_slope) < p.h_stop_quanta * (rest - surface), stop)
     return stop
 
