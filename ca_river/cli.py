@@ -395,7 +395,7 @@ def _kinematics(args) -> int:
     rows = run_kinematics(out, fluxes=fluxes, seeds=seeds, duration_s=duration, workers=args.workers)
     for r in rows:
         print(f"F={r['flux_cm3_s']:g} seed {r['seed']} {r['boundary']}: direction {r['direction']:+d}, "
-              f"{r['revolutions']:.1f} turns after the river settled at r = {r['onset_radius_cm']:.2f} cm, "
+              f"{r['turns_after_onset']:.1f} turns after the river settled at r = {r['onset_radius_cm']:.2f} cm, "
               f"omega ~ r^{r['omega_r_exponent']:.2f}, t^{r['omega_t_exponent']:.2f}, "
               f"law ratio {r['omega_law_ratio']:.2f} (with delta_r = run-out: {r['omega_law_ratio_runout']:.2f}), "
               f"river {r['river_slope_deg']:.1f} vs far {r['far_slope_deg']:.1f} deg")

@@ -48,7 +48,7 @@ def _kinematics(folder: Path) -> None:
     t = np.arange(1.0, 31.0)
     r = (3 * 0.5 * t / (math.pi * math.tan(math.radians(36.5)))) ** (1 / 3)
     kept = _kept_run(folder / "bcii" / "runs" / "0000", scene, {"time_s": t, "radius_cm": r}, _cone(40, 0.1, 1.9))
-    river = dict(direction=1, revolutions=2.5, omega_r_exponent=-2.1, omega_t_exponent=-0.7, omega_law_ratio=0.9,
+    river = dict(direction=1, turns_after_onset=2.5, omega_r_exponent=-2.1, omega_t_exponent=-0.7, omega_law_ratio=0.9,
                  omega_law_ratio_runout=1.1, delta_r_cm=0.38, river_slope_deg=33.4, far_slope_deg=36.3,
                  theta_c_deg=140.0, onset_radius_cm=4.0)
     rows = [dict(flux_cm3_s=0.5, seed=1, boundary="bcii", run_dir=kept, **river),

@@ -1,7 +1,7 @@
 """``ca-river experiment kinematics``: the revolving river measured against the paper's laws.
 
 Grows BCII piles of the model at several fluxes and seeds (and one BCI pile), then measures from each run's time series and last snapshot: the direction and
-number of revolutions after the river settles (the first ``continuous`` stretch), the
+number of turns after the river settles (the first ``continuous`` stretch), the
 exponents of omega against r and t, the ratio of omega to the mass balance
 2F / (r^2 delta_r tan Phi0) (with the measured delta_r and Phi0), the slope inside the
 river and far from it, and theta_c where the crater's crest begins behind the river.
@@ -22,7 +22,7 @@ from ca_river.running.io import write_csv
 from ca_river.running.rundir import RunDir
 from ca_river.observe.observables import impact_centre
 
-COLUMNS = ["flux_cm3_s", "seed", "boundary", "direction", "revolutions", "omega_r_exponent", "omega_t_exponent",
+COLUMNS = ["flux_cm3_s", "seed", "boundary", "direction", "turns_after_onset", "omega_r_exponent", "omega_t_exponent",
            "omega_law_ratio", "omega_law_ratio_runout", "delta_r_cm", "river_slope_deg", "far_slope_deg", "theta_c_deg", "onset_radius_cm",
            "run_dir"]
 
@@ -40,7 +40,7 @@ def measure_run(run_dir: Path) -> dict:
            "_angles": (scene["material"]["rest_angle_deg"], scene["material"]["stop_angle_deg"])}
     nan = math.nan
     if not continuous.any():
-        row.update(direction=0, revolutions=0.0, omega_r_exponent=nan, omega_t_exponent=nan, omega_law_ratio=nan,
+        row.update(direction=0, turns_after_onset=0.0, omega_r_exponent=nan, omega_t_exponent=nan, omega_law_ratio=nan,
                    omega_law_ratio_runout=nan,
                    delta_r_cm=nan, river_slope_deg=nan, far_slope_deg=nan, theta_c_deg=nan, onset_radius_cm=nan)
         return row
@@ -82,7 +82,7 @@ def measure_run(run_dir: Path) -> dict:
     crest = river.crater_crest(static, dx, centre)
     crest_frame = river.river_frame(crest, float(az[np.isfinite(az)][-1]) % 360.0, direction or 1)
     theta_c = river.theta_c_deg(crest_frame, threshold_cm=0.5 * float(np.nanmax(crest_frame)))
-    row.update(direction=direction, revolutions=abs(float(turned)), omega_r_exponent=float(r_exp),
+    row.update(direction=direction, turns_after_onset=abs(float(turned)), omega_r_exponent=float(r_exp),
                omega_t_exponent=float(t_exp), omega_law_ratio=ratio, omega_law_ratio_runout=ratio_runout,
                delta_r_cm=delta_r,
                river_slope_deg=river_slope, far_slope_deg=far_slope, theta_c_deg=float(theta_c),
@@ -205,7 +205,7 @@ def run_kinematics(out: Path, fluxes=(0.25, 0.5, 1.0), seeds=(1, 2), duration_s:
     if turning:   # the GIF of the run that turned most after its river settled
         from ca_river.running.render import render_run
 
-        best = max(turning, key=lambda r: r["revolutions"])
+        best = max(turning, key=lambda r: r["turns_after_onset"])
         gif = render_run(Path(best["run_dir"]))
         (out / "river.gif").write_bytes(gif.read_bytes())
     (out / "windows.json").write_text(json.dumps([r.get("_windows") for r in rows]))

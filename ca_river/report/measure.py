@@ -46,9 +46,9 @@ def _column(rows, key) -> list[float]:
 
 def _k1(ev, scene):
     rows = _kin(ev)
-    turned = [1.0 if _finite(r.get("revolutions")) and r["direction"] != 0 and r["revolutions"] >= 1 else 0.0
+    turned = [1.0 if _finite(r.get("turns_after_onset")) and r["direction"] != 0 and r["turns_after_onset"] >= 1 else 0.0
               for r in rows]
-    rivers = [r for r in rows if r["direction"] != 0 and r["revolutions"] >= 1]
+    rivers = [r for r in rows if r["direction"] != 0 and r["turns_after_onset"] >= 1]
     ways = [sum(r["direction"] > 0 for r in rivers), sum(r["direction"] < 0 for r in rivers)]
     return [Check("share of piles whose river settled and turned at least one turn one way", "appears by itself",
                   None, turned, "", "majority", reason=_no_river(ev)),
