@@ -129,7 +129,7 @@ class SkipComparison:
         # untimed: which blocks are awake at each step, which cells roll
         static_q = snap["state"]["static"]
         foot = static_q * p.q_cm > FOOT_THRESHOLD_CM
-        nbi, nbj = on.awake.shape
+        nbi, nbj = on.awake_blocks().shape
         pad = np.zeros((nbi * BLOCK, nbj * BLOCK), bool)
         pad[: p.nx, : p.ny] = foot
         foot_blocks = pad.reshape(nbi, BLOCK, nbj, BLOCK).any(axis=(1, 3))
@@ -140,7 +140,7 @@ class SkipComparison:
         on.advance(self.warm)
         awake_all, awake_foot, awake_cells, mob_all, mob_foot = [], [], [], [], []
         for _ in range(self.steps):
-            a = on.awake.to_numpy() != 0          # the blocks this step updates
+            a = on.awake_blocks()                 # the blocks this step updates
             awake_all.append(a.mean())
             awake_foot.append(a[foot_blocks].mean())
             awake_cells.append((a * cells_per_block).sum() / (p.nx * p.ny))

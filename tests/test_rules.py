@@ -120,7 +120,7 @@ def test_skipping_frozen_blocks_changes_no_bit(boundary):
     assert ca == cb
     for key in a:
         assert np.array_equal(a[key], b[key]), key
-    asleep = skipping.awake.to_numpy() == 0
+    asleep = ~skipping.awake_blocks()
     assert asleep.mean() > 0.3, "the test must exercise sleeping blocks"
 
 

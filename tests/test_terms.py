@@ -28,7 +28,7 @@ def test_term_has_its_equation_its_keys_and_a_numpy_twin(term):
     kernel = {n for n, f in inspect.getmembers(module) if n.startswith("ti_") and getattr(f, "__module__", "") == module.__name__}
     assert kernel or term.name == "boundaries", f"{term.name}: no ti.func"
     if not term.kernel_only:
-        for name in kernel - {"ti_inside", "ti_is_wall", "ti_mix32", "ti_draw", "ti_is_awake", "ti_wake_around"}:
+        for name in kernel - {"ti_inside", "ti_is_wall", "ti_mix32", "ti_draw", "ti_block_cell", "ti_wake_around"}:
             twin = name[3:]
             assert callable(getattr(module, twin, None)), f"{term.name}: {name} has no numpy twin {twin}"
 

@@ -35,7 +35,7 @@ import numpy as np
 import taichi as ti
 
 from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
-from ca_river.model.terms.blocks import ti_is_awake, ti_wake_around
+from ca_river.model.terms.blocks import ti_block_cell, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
 from ca_river.model.terms.erosion import ti_lifted
 from ca_river.model.terms.failure import ti_fails, ti_released
@@ -204,10 +204,12 @@ class Engine:
         if self.use_wall:
             self.wall = _place(builder, ti.i32, n)
         if self.use_skip:
-            # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step
+            # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step;
+            # the passes visit only the blocks of the work list, so a sleeping block costs nothing
             blocks = (-(-p.nx // BLOCK), -(-p.ny // BLOCK))
-            self.awake = _place(builder, ti.i32, blocks)
-            self.awake_next = _place(builder, ti.i32, blocks)
+            self.awake_next = _place(builder, ti.i32, blocks)          # wake flags for the next step
+            self.block_list = _place(builder, ti.i32, (blocks[0] * blocks[1],))   # this step's awake blocks
+            self.n_awake = _place(builder, ti.i32, ())                 # how many of block_list are set
 
     def _jet_fields(self, p: Params, builder) -> None:
         n_jet = (len(p.jet_cells),)
@@ -228,7 +230,7 @@ class Engine:
         if self.use_wall:
             self.wall.from_numpy(p.wall)
         if self.use_skip:
-            self.awake.fill(1)
+            self._wake_all()
         self.jet_cell.from_numpy(p.jet_cells)
         self.jet_weight.from_numpy(p.jet_weights)
         self.jet_vel.from_numpy(p.jet_vel.astype(np.int32))
@@ -276,17 +278,33 @@ class Engine:
 
     @ti.func
     def _one_step(self, step, inject_before, inject_after):
-        for i, j in ti.ndrange(self.p.nx, self.p.ny):
-            self._exchange(i, j)                         # 1
-        for i, j in ti.ndrange(self.p.nx, self.p.ny):
-            if ti_is_awake(self, i, j):                  # a sleeping cell's shares and velocity are already zero
-                self._motion(step, i, j)                 # 2
-        for i, j in ti.ndrange(self.p.nx, self.p.ny):
-            if not ti_is_wall(self, i, j) and ti_is_awake(self, i, j):
-                self._gather(i, j)                       # 3
+        for pass_ in ti.static(range(1, 4)):
+            if ti.static(self.use_skip):
+                # the awake blocks' cells only; every pass is gather-form (a cell writes only
+                # itself), so the order of the list, filled by an atomic counter, changes no bit
+                for t in range(self.n_awake[None] * BLOCK * BLOCK):
+                    i, j = ti_block_cell(self, t)
+                    if i < self.p.nx and j < self.p.ny:
+                        self._cell_pass(pass_, step, i, j)
+            else:
+                for i, j in ti.ndrange(self.p.nx, self.p.ny):
+                    self._cell_pass(pass_, step, i, j)
         for k in range(self.jet_weight.shape[0]):
             self._source(k, inject_before, inject_after)  # 4
         self._bookkeeping()                              # 5
+
+    @ti.func
+    def _cell_pass(self, pass_: ti.template(), step, i, j):
+        """Pass ``pass_`` (1 exchange, 2 motion, 3 gather) on cell (i, j). A sleeping cell is not
+        visited: its h2, m2 equal its h, m (it changed nothing in the step it fell asleep, and
+        nothing has touched it since), its shares and velocity scratch are zero."""
+        if ti.static(pass_ == 1):
+            self._exchange(i, j)
+        if ti.static(pass_ == 2):
+            self._motion(step, i, j)
+        if ti.static(pass_ == 3):
+            if not ti_is_wall(self, i, j):
+                self._gather(i, j)
 
     @ti.func
     def _exchange(self, i, j):
@@ -296,7 +314,7 @@ class Engine:
         h_new = hc
         m_new = mc
         surface = ti.i64(0)
-        if not ti_is_wall(self, i, j) and ti_is_awake(self, i, j):
+        if not ti_is_wall(self, i, j):
             rest = self._rest(i, j)
             steepest, surface, capacity, release, room = ti_survey(self, i, j, rest)
             if ti_fails(steepest, rest):
@@ -409,11 +427,14 @@ class Engine:
 
     @ti.func
     def _bookkeeping(self):
-        """Pass 5: exact counters, once per step; next step's awake blocks."""
+        """Pass 5: exact counters, once per step; next step's work list of awake blocks."""
         if ti.static(self.use_skip):
-            for bi, bj in ti.ndrange(self.awake.shape[0], self.awake.shape[1]):
-                self.awake[bi, bj] = self.awake_next[bi, bj]
-                self.awake_next[bi, bj] = 0
+            for _ in range(1):
+                self.n_awake[None] = 0
+            for bi, bj in ti.ndrange(self.awake_next.shape[0], self.awake_next.shape[1]):
+                if self.awake_next[bi, bj] != 0:
+                    self.block_list[ti.atomic_add(self.n_awake[None], 1)] = bi * self.awake_next.shape[1] + bj
+                    self.awake_next[bi, bj] = 0
         for _ in range(1):
             self.total_out[None] += self.step_out[None]
             self.total_in[None] += self.step_in[None]
@@ -454,14 +475,28 @@ class Engine:
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         """Set the lattice state from arrays shaped like :meth:`state`'s (every block wakes)."""
         if self.use_skip:
-            self.awake.fill(1)
-            self.awake_next.fill(0)
+            self._wake_all()
         self.static.from_numpy(state["static"].astype(np.int32))
         self.mobile.from_numpy(state["mobile"].astype(np.int32))
         self.vel_x.from_numpy(state.get("vel_x", np.zeros_like(state["static"])).astype(np.int32))
         self.vel_y.from_numpy(state.get("vel_y", np.zeros_like(state["static"])).astype(np.int32))
         if self.use_flight:
             self.flight.from_numpy(state.get("flight", np.zeros_like(state["static"])).astype(np.int32))
+
+    def _wake_all(self) -> None:
+        """Every block on the work list of the next step, no wake flag pending."""
+        self.awake_next.fill(0)
+        self.block_list.from_numpy(np.arange(self.block_list.shape[0], dtype=np.int32))
+        self.n_awake[None] = self.block_list.shape[0]
+
+    def awake_blocks(self) -> np.ndarray:
+        """Which blocks the next step updates, a boolean array of blocks (all True without skipping)."""
+        if not self.use_skip:
+            return np.ones((-(-self.p.nx // BLOCK), -(-self.p.ny // BLOCK)), bool)
+        shape = self.awake_next.shape
+        awake = np.zeros(shape[0] * shape[1], bool)
+        awake[self.block_list.to_numpy()[: self.n_awake[None]]] = True
+        return awake.reshape(shape)
 
     def counters(self) -> tuple[int, int]:
         """(injected, outflow) quanta since the start."""
