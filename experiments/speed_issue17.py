@@ -4,7 +4,7 @@ Two workloads on the default rules (the model that makes the river), 20 cm table
 (200^2 cells), frozen-block skipping on:
 
 - ``floor``: an empty table with nothing poured, every block asleep: µs per step;
-- ``pile``: a pile grown by ``--grow`` (saved once, then loaded by every timing), 50
+- ``pile``: a pile grown by ``--grow`` (saved once, then loaded by every timing), 200
   warm-up steps after ``load_state`` (which wakes every block), then ``--steps`` timed
   steps: µs per step, and the sha256 of the final state (the same hash before and
   after shows the same bits).
@@ -80,7 +80,7 @@ def measure(pile: Path, threads: int, steps: int) -> dict:
         eng.load_state(empty)
         eng.step_count = 0
 
-    floor_us = _time(floor_eng, load_empty, 50, max(steps, 2000))
+    floor_us = _time(floor_eng, load_empty, 200, max(steps, 2000))   # the warm-up compiles both kernels
     snap = np.load(pile)
     state = {k: snap[k] for k in ("static", "mobile", "vel_x", "vel_y", "flight") if k in snap}
 
@@ -91,7 +91,7 @@ def measure(pile: Path, threads: int, steps: int) -> dict:
         eng.step_count = int(snap["step"])
 
     pile_eng = _engine([], threads)
-    pile_us = _time(pile_eng, load_pile, 50, steps)
+    pile_us = _time(pile_eng, load_pile, 200, steps)
     digest = hashlib.sha256()
     for k, v in sorted(pile_eng.state().items()):
         digest.update(k.encode() + np.ascontiguousarray(v).tobytes())

@@ -141,3 +141,22 @@ def test_several_steps_per_launch_change_no_bit(sets):
     assert ca == cb and na == nb == 1333 and ca[0] > 0
     for key in a:
         assert np.array_equal(a[key], b[key]), key
+
+
+def test_few_awake_blocks_step_serially_with_the_same_bits():
+    # a table larger than numerics.serial_max_cells whose small pile leaves most blocks asleep:
+    # its chunks switch between one launch per step (every block awake at the start) and
+    # serial launches (few awake blocks); the same bits as never stepping serially
+    sets = ["lattice.size_cm=8", "source.flux_cm3_s=0.5", "source.pour_s=1"]
+    runs = []
+    for serial in (0, 4096):
+        eng = build(sets + [f"numerics.serial_max_cells={serial}"])
+        assert not eng.serial
+        eng.advance(steps_for(eng, 2.0))
+        runs.append((eng.state(), eng.counters(), eng))
+    (a, ca, never), (b, cb, quiet) = runs
+    chunks = -(-quiet.step_count // 64)
+    assert never.serial_chunks == 0 and 0 < quiet.serial_chunks < chunks
+    assert ca == cb and ca[0] > 0
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key

@@ -24,7 +24,8 @@ state (integer atomics only count the outflow, the injected mass and speed-cap h
 
 On a small lattice on the CPU the same step runs up to 64 times per launch in serial loops
 (the same bits, without the per-launch and per-pass synchronisation that bounds small
-lattices). Optional terms exist only when the scene turns them on (``ti.static`` flags):
+lattices); with skipping, so does a larger lattice while its awake blocks hold no more
+cells than a small lattice (checked every 64 steps). Optional terms exist only when the scene turns them on (``ti.static`` flags):
 a field for flight only with saltation, a field of Phi0 only with quenched noise, a wall
 mask only for a closed cylinder, outflow counting only on an open boundary, the block
 masks only with skipping; a term's arithmetic only when its rule key enables it.
@@ -157,6 +158,9 @@ class Engine:
         # small lattices on the CPU: several steps per launch, serial (same bits, fewer launches)
         on_cpu = str(ti.lang.impl.current_cfg().arch).split(".")[-1] in ("x64", "arm64")
         self.serial = on_cpu and p.nx * p.ny <= p.serial_max_cells
+        # a larger lattice whose awake blocks are few steps serially too, while they stay few
+        self.serial_when_quiet = on_cpu and p.skip_frozen and p.serial_max_cells > 0
+        self.serial_chunks = 0   # how many chunks ran serially (a diagnostic)
         # every field of this engine in one SNode tree, freed with the engine: Taichi holds a
         # bounded number of trees per process, and a process that built a few dozen engines
         # (a test session, the stability experiment) crashed when it ran out of them
@@ -164,7 +168,7 @@ class Engine:
         self._state_fields(p, builder)
         self._jet_fields(p, builder)
         self._counter_fields(builder)
-        if self.serial:
+        if self.serial or self.serial_when_quiet:
             self.inject_table = _place(builder, ti.i64, (SERIAL_CHUNK + 1,))   # the funnel's quanta by step
         self._tree = builder.finalize()
         self._initial_values(p)
@@ -445,24 +449,37 @@ class Engine:
 
     # ---- host side -------------------------------------------------------------
     def advance(self, steps: int) -> None:
-        """Run ``steps`` steps: one kernel launch each, or on a small lattice on the CPU
-        (``self.serial``) up to :data:`SERIAL_CHUNK` steps per launch in serial loops."""
-        p = self.p
+        """Run ``steps`` steps in chunks of :data:`SERIAL_CHUNK`: one kernel launch per step, or
+        (:meth:`_quiet`: a small lattice, or few awake blocks, on the CPU) the whole chunk in
+        one launch of serial loops."""
         steps = int(steps)
+        while steps > 0:
+            n = min(steps, SERIAL_CHUNK)
+            if self._quiet():
+                self._advance_serial(n)
+            else:
+                p = self.p
+                for _ in range(n):
+                    s = self.step_count
+                    self._step(s, p.injected_by_step(s), p.injected_by_step(s + 1))
+                    self.step_count = s + 1
+            steps -= n
+
+    def _quiet(self) -> bool:
+        """Whether the next chunk runs serially: a small lattice, or (with skipping) a lattice whose
+        awake blocks hold at most ``numerics.serial_max_cells`` cells now."""
         if self.serial:
-            while steps > 0:
-                n = min(steps, SERIAL_CHUNK)
-                s = self.step_count
-                self.inject_table.from_numpy(np.array([p.injected_by_step(s + k) for k in range(SERIAL_CHUNK + 1)],
-                                                      dtype=np.int64))
-                self._steps_serial(s, n)
-                self.step_count = s + n
-                steps -= n
-            return
-        for _ in range(steps):
-            s = self.step_count
-            self._step(s, p.injected_by_step(s), p.injected_by_step(s + 1))
-            self.step_count = s + 1
+            return True
+        return self.serial_when_quiet and self.n_awake[None] * BLOCK * BLOCK <= self.p.serial_max_cells
+
+    def _advance_serial(self, n: int) -> None:
+        p = self.p
+        s = self.step_count
+        self.inject_table.from_numpy(np.array([p.injected_by_step(s + k) for k in range(SERIAL_CHUNK + 1)],
+                                              dtype=np.int64))
+        self._steps_serial(s, n)
+        self.step_count = s + n
+        self.serial_chunks += 1
 
     def state(self) -> dict[str, np.ndarray]:
         """The lattice state as numpy arrays (integer units)."""

@@ -107,7 +107,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "numerics": {
         "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
         "skip_frozen": Key(True, bool, "-", "skip 16x16 blocks where nothing moved (the result is the same bit for bit)"),
-        "serial_max_cells": Key(4096, int, "cells", "on the CPU, lattices of at most this many cells run 64 steps per launch in serial loops (on 2 cores 10x faster at 16^2, 1.4x at 64^2: ca-river bench; the same bits either way); 0: never", 0, 2**31 - 1),
+        "serial_max_cells": Key(4096, int, "cells", "on the CPU, lattices of at most this many cells, and with skip_frozen larger ones while their awake blocks hold at most this many cells, run 64 steps per launch in serial loops (on 2 cores 10x faster at 16^2, 1.4x at 64^2: ca-river bench; the same bits either way); 0: never", 0, 2**31 - 1),
         "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell", 8, 65536),
     },
 }
