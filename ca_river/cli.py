@@ -174,6 +174,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--threads", type=int, default=None, metavar="N",
                        help="CPU threads (default: all cores; more than the cores is clamped to them)")
     bench.add_argument("--sizes", default="256,1024,4096,8192", help="lattice sides, comma-separated")
+    bench.add_argument("--parallel-sizes", default="128,256",
+                       help="lattice sides of the parallel-efficiency rows (CPU; '' for none), comma-separated")
     render = sub.add_parser("render", help="redraw frames and pile.gif of a run from its snapshots", formatter_class=fmt,
                             epilog="example:\n  ca-river render runs/river")
     render.add_argument("run_dir", type=Path, metavar="RUN_DIR",
@@ -279,13 +281,19 @@ def _bench(args) -> int:
 
     _check_threads(args)
 
+    sizes = _bench_sizes(args.sizes, "--sizes")
+    parallel = _bench_sizes(args.parallel_sizes, "--parallel-sizes") if args.parallel_sizes.strip() else ()
+    return main_bench(args.json, args.arch, args.threads, sizes, parallel)
+
+
+def _bench_sizes(text: str, option: str) -> tuple[int, ...]:
     try:
-        sizes = tuple(int(x) for x in args.sizes.split(","))
+        sizes = tuple(int(x) for x in text.split(","))
     except ValueError:
-        raise SceneError(f"--sizes must be comma-separated whole numbers, not {args.sizes!r}.") from None
+        raise SceneError(f"{option} must be comma-separated whole numbers, not {text!r}.") from None
     if any(n < 16 or n > 16384 for n in sizes):
-        raise SceneError("--sizes must lie between 16 and 16384 cells a side.")
-    return main_bench(args.json, args.arch, args.threads, sizes)
+        raise SceneError(f"{option} must lie between 16 and 16384 cells a side.")
+    return sizes
 
 
 def _render(args) -> int:

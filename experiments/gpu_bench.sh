@@ -7,4 +7,4 @@ export TI_SKIP_VERSION_CHECK=ON
 python -m pip install -q . >/dev/null
 out="${OUT:-.}"
 timeout 200 ca-river bench --arch cuda --sizes 256,1024,4096,8192 --json "$out/gpu_bench.json"
-timeout 80 ca-river bench --arch cpu --sizes 256,1024 --json "$out/cpu_bench.json"
+timeout 80 ca-river bench --arch cpu --sizes 256,1024 --parallel-sizes "" --json "$out/cpu_bench.json"

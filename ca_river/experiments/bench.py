@@ -161,8 +161,51 @@ def compile_seconds(arch: str, cached: bool) -> float:
     return out
 
 
+def child_rate(n: int, threads: int) -> float:
+    """Cell-updates/s of the full step on an ``n`` x ``n`` busy lattice on ``threads`` CPU threads
+    (run in a fresh process: a process's Taichi runtime has one thread count)."""
+    from ca_river.model.engine import Engine, init_taichi
+
+    import taichi as ti
+
+    init_taichi("cpu", threads)
+    params = make_params(_scene_for(n))
+    eng = Engine(params)
+    eng.load_state(busy_state(params))
+    eng.advance(2)
+    ti.sync()
+
+    def steps(k):
+        eng.advance(k)
+        ti.sync()
+
+    return _median_rate(steps, n * n, min_time=0.3, repeats=1)
+
+
+def parallel_rows(sizes=(128, 256), rounds: int = 3, progress=print) -> list[dict]:
+    """Parallel efficiency on the lattices users run: the median over ``rounds`` of 2-thread
+    cell-updates/s over twice the 1-thread median; each timing in its own process, the thread
+    counts alternating within a round so that load from other processes hits both alike."""
+    code = "import sys; from ca_river.experiments.bench import child_rate; print(child_rate({n}, {t}))"
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    rows = []
+    for n in sizes:
+        rates = {1: [], 2: []}
+        for rnd in range(rounds):
+            for t in ((1, 2) if rnd % 2 == 0 else (2, 1)):
+                res = subprocess.run([sys.executable, "-c", code.format(n=n, t=t)], capture_output=True, text=True,
+                                     env=env, timeout=600, check=True)
+                rates[t].append(float(res.stdout.strip().splitlines()[-1]))
+        one, two = statistics.median(rates[1]), statistics.median(rates[2])
+        row = {"lattice": f"{n}x{n}", "one_thread_cells_per_s": one, "two_threads_cells_per_s": two,
+               "parallel_efficiency": two / (2 * one), "rounds": rounds}
+        rows.append(row)
+        progress(f"{row['lattice']:>10} {one / 1e6:10.2f} {two / 1e6:10.2f} {row['parallel_efficiency']:10.2f}")
+    return rows
+
+
 def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | None = None,
-              numpy_max: int = 4096, progress=print) -> dict:
+              numpy_max: int = 4096, progress=print, parallel_sizes=(128, 256)) -> dict:
     """Measure the table; returns ``{"rows": [...], "machine": {...}}``."""
     from ca_river.model.engine import Engine, init_taichi
     from ca_river.model.reference import ReferenceStepper
@@ -216,8 +259,13 @@ def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | N
     if arch_used in ("x64", "arm64"):
         progress(f"{'small':>10} {'launch/step us':>12} {'serial us':>12} {'speed-up':>8}   (numerics.serial_max_cells)")
         small = small_lattice_rows(progress=progress)
+    parallel = []
+    if arch_used in ("x64", "arm64") and parallel_sizes:
+        progress(f"{'parallel':>10} {'1 thr M/s':>10} {'2 thr M/s':>10} {'efficiency':>10}   "
+                 "(2-thread speed / (2 x 1-thread speed), median of 3 rounds)")
+        parallel = parallel_rows(parallel_sizes, progress=progress)
     machine = {"arch": arch_used, "threads": threads or os.cpu_count(), "launch_overhead_us": launch,
-               "small_lattices": small,
+               "small_lattices": small, "parallel": parallel,
                "compile_cold_s": compile_seconds("cpu" if arch_used in ("x64", "arm64") else arch_used, False),
                "compile_cached_s": compile_seconds("cpu" if arch_used in ("x64", "arm64") else arch_used, True)}
     return {"rows": rows, "machine": machine}
@@ -234,16 +282,17 @@ HEADER = (f"{'lattice':>10} {'engine M/s':>10} {'numpy M/s':>9} {'ratio':>8} {'B
           f"{'copy GB/s':>7} {'of bandwidth':>10}")
 
 
-def main_bench(json_path: Path | None, arch: str, threads: int | None, sizes) -> int:
+def main_bench(json_path: Path | None, arch: str, threads: int | None, sizes, parallel_sizes=(128, 256)) -> int:
     print(HEADER)
-    result = run_bench(sizes=sizes, arch=arch, threads=threads, progress=lambda line: print(line, flush=True))
+    result = run_bench(sizes=sizes, arch=arch, threads=threads, progress=lambda line: print(line, flush=True),
+                       parallel_sizes=parallel_sizes)
     m = result["machine"]
     print(f"arch {m['arch']}, threads {m['threads']}, launch overhead {m['launch_overhead_us']:.1f} us, "
           f"compile cold {m['compile_cold_s']:.2f} s, with offline cache {m['compile_cached_s']:.2f} s")
     if json_path:
         from ca_river.running.io import write_json
 
-        write_json(Path(json_path), result["rows"])
+        write_json(Path(json_path), result["rows"] + m["parallel"])
     return 0
 
 
