@@ -25,10 +25,11 @@ state (integer atomics only count the outflow, the injected mass and speed-cap h
 On a small lattice on the CPU the same step runs up to 64 times per launch in serial loops
 (the same bits, without the per-launch and per-pass synchronisation that bounds small
 lattices); with skipping, so does a larger lattice while its awake blocks hold no more
-cells than a small lattice (checked every 64 steps). Optional terms exist only when the scene turns them on (``ti.static`` flags):
-a field for flight only with saltation, a field of Phi0 only with quenched noise, a wall
-mask only for a closed cylinder, outflow counting only on an open boundary, the block
-masks only with skipping; a term's arithmetic only when its rule key enables it.
+cells than a small lattice (checked every 64 steps). Optional terms exist only when the
+scene turns them on (``ti.static`` flags): a field for flight only with saltation, a field
+of Phi0 only with quenched noise, a wall mask only for a closed cylinder, outflow counting
+only on an open boundary, the blocks' work list only with skipping; a term's arithmetic
+only when its rule key enables it.
 """
 
 
