@@ -3,7 +3,8 @@
 Two workloads on the default rules (the model that makes the river), 20 cm table
 (200^2 cells), frozen-block skipping on:
 
-- ``floor``: an empty table with nothing poured, every block asleep: µs per step;
+- ``floor``: an empty table with nothing poured, every block asleep: µs per step, as the
+  scene runs it and with one launch per step (``numerics.serial_max_cells`` = 0);
 - ``pile``: a pile grown by ``--grow`` (saved once, then loaded by every timing), 200
   warm-up steps after ``load_state`` (which wakes every block), then ``--steps`` timed
   steps: µs per step, and the sha256 of the final state (the same hash before and
@@ -81,6 +82,9 @@ def measure(pile: Path, threads: int, steps: int) -> dict:
         eng.step_count = 0
 
     floor_us = _time(floor_eng, load_empty, 200, max(steps, 2000))   # the warm-up compiles both kernels
+    # the same with one launch per step (never serial): the work list's floor alone
+    launch_eng = _engine([], threads, pour_steps=0.0, serial_max_cells=0)
+    launch_us = _time(launch_eng, load_empty, 200, max(steps, 2000))
     snap = np.load(pile)
     state = {k: snap[k] for k in ("static", "mobile", "vel_x", "vel_y", "flight") if k in snap}
 
@@ -96,7 +100,7 @@ def measure(pile: Path, threads: int, steps: int) -> dict:
     for k, v in sorted(pile_eng.state().items()):
         digest.update(k.encode() + np.ascontiguousarray(v).tobytes())
     digest.update(repr(pile_eng.counters()).encode())
-    return {"floor_us": floor_us, "pile_us": pile_us, "hash": digest.hexdigest()[:16]}
+    return {"floor_us": floor_us, "floor_launch_us": launch_us, "pile_us": pile_us, "hash": digest.hexdigest()[:16]}
 
 
 def _tree_path(rev: str, tmp: Path) -> Path:
@@ -125,10 +129,12 @@ def compare(pile: Path, trees, threads_list, rounds: int, steps: int) -> list[st
                     row = json.loads(res.stdout.strip().splitlines()[-1])
                     results.setdefault((rev, threads), []).append(row)
                     print(rev, threads, row, flush=True)
-    lines = [f"{'tree':>10} {'threads':>7} {'floor us/step':>13} {'pile us/step':>12} {'pile hash':>16}"]
+    lines = [f"{'tree':>10} {'threads':>7} {'floor us/step':>13} {'1 launch/step':>13} {'pile us/step':>12} "
+             f"{'pile hash':>16}"]
     for (rev, threads), rows in results.items():
         hashes = {r["hash"] for r in rows}
         lines.append(f"{rev:>10} {threads:7d} {statistics.median(r['floor_us'] for r in rows):13.1f} "
+                     f"{statistics.median(r['floor_launch_us'] for r in rows):13.1f} "
                      f"{statistics.median(r['pile_us'] for r in rows):12.1f} {','.join(sorted(hashes)):>16}")
     return lines
 
