@@ -35,6 +35,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 TABLE = ["lattice.size_cm=20"]
+#: The saved pile's table in cells (20 cm at 1 mm); ``--table`` crops its centre to a smaller one.
+PILE_CELLS = 200
 
 
 def _engine(sets, threads, **replace):
@@ -73,7 +75,8 @@ def _time(eng, load, warm: int, steps: int) -> float:
 
 def measure(pile: Path, threads: int, steps: int) -> dict:
     """µs per step of the floor and of the pile (one timing each), and the pile's final hash."""
-    zeros = np.zeros((200, 200), np.int32)
+    n = int(round(float(TABLE[0].split("=")[1]) * 10))
+    zeros = np.zeros((n, n), np.int32)
     empty = {k: zeros for k in ("static", "mobile", "vel_x", "vel_y", "flight")}
     floor_eng = _engine([], threads, pour_steps=0.0)
 
@@ -86,7 +89,8 @@ def measure(pile: Path, threads: int, steps: int) -> dict:
     launch_eng = _engine([], threads, pour_steps=0.0, serial_max_cells=0)
     launch_us = _time(launch_eng, load_empty, 200, max(steps, 2000))
     snap = np.load(pile)
-    state = {k: snap[k] for k in ("static", "mobile", "vel_x", "vel_y", "flight") if k in snap}
+    cut = slice((PILE_CELLS - n) // 2, (PILE_CELLS - n) // 2 + n)   # the centre, where the jet is
+    state = {k: snap[k][cut, cut] for k in ("static", "mobile", "vel_x", "vel_y", "flight") if k in snap}
 
     def load_pile(eng):
         eng.load_state(state)
@@ -124,6 +128,7 @@ def compare(pile: Path, trees, threads_list, rounds: int, steps: int) -> list[st
                 for rev in order:
                     env = dict(os.environ, PYTHONPATH=str(paths[rev]), TI_SKIP_VERSION_CHECK="ON")
                     cmd = [sys.executable, str(REPO / "experiments" / "speed_issue17.py"), "--pile", str(pile),
+                           "--table", str(TABLE[0].split("=")[1]),
                            "--measure", "--threads", str(threads), "--steps", str(steps)]
                     res = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
                     row = json.loads(res.stdout.strip().splitlines()[-1])
@@ -149,7 +154,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, nargs="+", default=[1])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--table", type=float, default=20.0, help="table width (cm, 1 mm cells); the pile's centre is cut out")
     args = ap.parse_args()
+    TABLE[0] = f"lattice.size_cm={args.table:g}"
     if args.grow:
         grow(args.grow, args.seconds, args.threads[0])
     elif args.measure:
