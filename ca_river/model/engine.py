@@ -24,10 +24,12 @@ state (integer atomics only count the outflow, the injected mass and speed-cap h
 
 On a small lattice on the CPU the same step runs up to 64 times per launch in serial loops
 (the same bits, without the per-launch and per-pass synchronisation that bounds small
-lattices). Optional terms exist only when the scene turns them on (``ti.static`` flags):
-a field for flight only with saltation, a field of Phi0 only with quenched noise, a wall
-mask only for a closed cylinder, outflow counting only on an open boundary, the block
-masks only with skipping; a term's arithmetic only when its rule key enables it.
+lattices); with skipping, so does a larger lattice while its awake blocks hold no more
+cells than a small lattice (checked every 64 steps). Optional terms exist only when the
+scene turns them on (``ti.static`` flags): a field for flight only with saltation, a field
+of Phi0 only with quenched noise, a wall mask only for a closed cylinder, outflow counting
+only on an open boundary, the blocks' work list only with skipping; a term's arithmetic
+only when its rule key enables it.
 """
 
 
@@ -38,7 +40,7 @@ import taichi as ti
 
 from ca_river.model.pool import POOL
 from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
-from ca_river.model.terms.blocks import ti_is_awake, ti_wake_around
+from ca_river.model.terms.blocks import ti_block_cell, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
 from ca_river.model.terms.erosion import ti_lifted
 from ca_river.model.terms.failure import ti_fails, ti_released
@@ -152,6 +154,9 @@ class EngineCore:
         # small lattices on the CPU: several steps per launch, serial (same bits, fewer launches)
         on_cpu = str(ti.lang.impl.current_cfg().arch).split(".")[-1] in ("x64", "arm64")
         self.serial = on_cpu and p.nx * p.ny <= p.serial_max_cells
+        # a larger lattice whose awake blocks are few steps serially too, while they stay few
+        self.serial_when_quiet = on_cpu and p.skip_frozen and p.serial_max_cells > 0
+        self.serial_chunks = 0   # how many chunks ran serially (a diagnostic)
         # every field of this core in one SNode tree, freed with the core: Taichi holds a
         # bounded number of trees per process, and a process that built a few dozen engines
         # (a test session, the stability experiment) crashed when it ran out of them
@@ -160,7 +165,7 @@ class EngineCore:
         self._state_fields(p, builder)
         self._jet_fields(p, builder)
         self._counter_fields(builder)
-        if self.serial:
+        if self.serial or self.serial_when_quiet:
             self.inject_table = _place(builder, ti.i64, (SERIAL_CHUNK + 1,))   # the funnel's quanta by step
         self._field_names = sorted(set(vars(self)) - before)
         self._tree = builder.finalize()
@@ -175,6 +180,7 @@ class EngineCore:
         self._used = True
         self.p = params
         self.step_count = 0
+        self.serial_chunks = 0
         self.seed_key = seed_key(params.seed)
         self.hash_key[None] = self.seed_key
         self.mirrored[None] = int(params.mirror)
@@ -219,10 +225,12 @@ class EngineCore:
         if self.use_wall:
             self.wall = _place(builder, ti.i32, n)
         if self.use_skip:
-            # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step
+            # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step;
+            # the passes visit only the blocks of the work list, so a sleeping block costs nothing
             blocks = (-(-p.nx // BLOCK), -(-p.ny // BLOCK))
-            self.awake = _place(builder, ti.i32, blocks)
-            self.awake_next = _place(builder, ti.i32, blocks)
+            self.awake_next = _place(builder, ti.i32, blocks)          # wake flags for the next step
+            self.block_list = _place(builder, ti.i32, (blocks[0] * blocks[1],))   # this step's awake blocks
+            self.n_awake = _place(builder, ti.i32, ())                 # how many of block_list are set
 
     def _jet_fields(self, p: Params, builder) -> None:
         n_jet = (len(p.jet_cells),)
@@ -247,7 +255,7 @@ class EngineCore:
         if self.use_wall:
             self.wall.from_numpy(p.wall)
         if self.use_skip:
-            self.awake.fill(1)
+            self._wake_all()
         self.jet_cell.from_numpy(p.jet_cells)
         self.jet_weight.from_numpy(p.jet_weights)
         self.jet_vel.from_numpy(p.jet_vel.astype(np.int32))
@@ -295,17 +303,33 @@ class EngineCore:
 
     @ti.func
     def _one_step(self, step, inject_before, inject_after):
-        for i, j in ti.ndrange(self.p.nx, self.p.ny):
-            self._exchange(i, j)                         # 1
-        for i, j in ti.ndrange(self.p.nx, self.p.ny):
-            if ti_is_awake(self, i, j):                  # a sleeping cell's shares and velocity are already zero
-                self._motion(step, i, j)                 # 2
-        for i, j in ti.ndrange(self.p.nx, self.p.ny):
-            if not ti_is_wall(self, i, j) and ti_is_awake(self, i, j):
-                self._gather(i, j)                       # 3
+        for pass_ in ti.static(range(1, 4)):
+            if ti.static(self.use_skip):
+                # the awake blocks' cells only; every pass is gather-form (a cell writes only
+                # itself), so the order of the list, filled by an atomic counter, changes no bit
+                for t in range(self.n_awake[None] * BLOCK * BLOCK):
+                    i, j = ti_block_cell(self, t)
+                    if i < self.p.nx and j < self.p.ny:
+                        self._cell_pass(pass_, step, i, j)
+            else:
+                for i, j in ti.ndrange(self.p.nx, self.p.ny):
+                    self._cell_pass(pass_, step, i, j)
         for k in range(self.jet_weight.shape[0]):
             self._source(k, inject_before, inject_after)  # 4
         self._bookkeeping()                              # 5
+
+    @ti.func
+    def _cell_pass(self, pass_: ti.template(), step, i, j):
+        """Pass ``pass_`` (1 exchange, 2 motion, 3 gather) on cell (i, j). A sleeping cell is not
+        visited: its h2, m2 equal its h, m (it changed nothing in the step it fell asleep, and
+        nothing has touched it since), its shares and velocity scratch are zero."""
+        if ti.static(pass_ == 1):
+            self._exchange(i, j)
+        if ti.static(pass_ == 2):
+            self._motion(step, i, j)
+        if ti.static(pass_ == 3):
+            if not ti_is_wall(self, i, j):
+                self._gather(i, j)
 
     @ti.func
     def _exchange(self, i, j):
@@ -315,7 +339,7 @@ class EngineCore:
         h_new = hc
         m_new = mc
         surface = ti.i64(0)
-        if not ti_is_wall(self, i, j) and ti_is_awake(self, i, j):
+        if not ti_is_wall(self, i, j):
             rest = self._rest(i, j)
             steepest, surface, capacity, release, room = ti_survey(self, i, j, rest)
             if ti_fails(steepest, rest):
@@ -428,11 +452,14 @@ class EngineCore:
 
     @ti.func
     def _bookkeeping(self):
-        """Pass 5: exact counters, once per step; next step's awake blocks."""
+        """Pass 5: exact counters, once per step; next step's work list of awake blocks."""
         if ti.static(self.use_skip):
-            for bi, bj in ti.ndrange(self.awake.shape[0], self.awake.shape[1]):
-                self.awake[bi, bj] = self.awake_next[bi, bj]
-                self.awake_next[bi, bj] = 0
+            for _ in range(1):
+                self.n_awake[None] = 0
+            for bi, bj in ti.ndrange(self.awake_next.shape[0], self.awake_next.shape[1]):
+                if self.awake_next[bi, bj] != 0:
+                    self.block_list[ti.atomic_add(self.n_awake[None], 1)] = bi * self.awake_next.shape[1] + bj
+                    self.awake_next[bi, bj] = 0
         for _ in range(1):
             self.total_out[None] += self.step_out[None]
             self.total_in[None] += self.step_in[None]
@@ -443,24 +470,37 @@ class EngineCore:
 
     # ---- host side -------------------------------------------------------------
     def advance(self, steps: int) -> None:
-        """Run ``steps`` steps: one kernel launch each, or on a small lattice on the CPU
-        (``self.serial``) up to :data:`SERIAL_CHUNK` steps per launch in serial loops."""
-        p = self.p
+        """Run ``steps`` steps in chunks of :data:`SERIAL_CHUNK`: one kernel launch per step, or
+        (:meth:`_quiet`: a small lattice, or few awake blocks, on the CPU) the whole chunk in
+        one launch of serial loops."""
         steps = int(steps)
+        while steps > 0:
+            n = min(steps, SERIAL_CHUNK)
+            if self._quiet():
+                self._advance_serial(n)
+            else:
+                p = self.p
+                for _ in range(n):
+                    s = self.step_count
+                    self._step(s, p.injected_by_step(s), p.injected_by_step(s + 1))
+                    self.step_count = s + 1
+            steps -= n
+
+    def _quiet(self) -> bool:
+        """Whether the next chunk runs serially: a small lattice, or (with skipping) a lattice whose
+        awake blocks hold at most ``numerics.serial_max_cells`` cells now."""
         if self.serial:
-            while steps > 0:
-                n = min(steps, SERIAL_CHUNK)
-                s = self.step_count
-                self.inject_table.from_numpy(np.array([p.injected_by_step(s + k) for k in range(SERIAL_CHUNK + 1)],
-                                                      dtype=np.int64))
-                self._steps_serial(s, n)
-                self.step_count = s + n
-                steps -= n
-            return
-        for _ in range(steps):
-            s = self.step_count
-            self._step(s, p.injected_by_step(s), p.injected_by_step(s + 1))
-            self.step_count = s + 1
+            return True
+        return self.serial_when_quiet and self.n_awake[None] * BLOCK * BLOCK <= self.p.serial_max_cells
+
+    def _advance_serial(self, n: int) -> None:
+        p = self.p
+        s = self.step_count
+        self.inject_table.from_numpy(np.array([p.injected_by_step(s + k) for k in range(SERIAL_CHUNK + 1)],
+                                              dtype=np.int64))
+        self._steps_serial(s, n)
+        self.step_count = s + n
+        self.serial_chunks += 1
 
     def state(self) -> dict[str, np.ndarray]:
         """The lattice state as numpy arrays (integer units)."""
@@ -473,14 +513,28 @@ class EngineCore:
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         """Set the lattice state from arrays shaped like :meth:`state`'s (every block wakes)."""
         if self.use_skip:
-            self.awake.fill(1)
-            self.awake_next.fill(0)
+            self._wake_all()
         self.static.from_numpy(state["static"].astype(np.int32))
         self.mobile.from_numpy(state["mobile"].astype(np.int32))
         self.vel_x.from_numpy(state.get("vel_x", np.zeros_like(state["static"])).astype(np.int32))
         self.vel_y.from_numpy(state.get("vel_y", np.zeros_like(state["static"])).astype(np.int32))
         if self.use_flight:
             self.flight.from_numpy(state.get("flight", np.zeros_like(state["static"])).astype(np.int32))
+
+    def _wake_all(self) -> None:
+        """Every block on the work list of the next step, no wake flag pending."""
+        self.awake_next.fill(0)
+        self.block_list.from_numpy(np.arange(self.block_list.shape[0], dtype=np.int32))
+        self.n_awake[None] = self.block_list.shape[0]
+
+    def awake_blocks(self) -> np.ndarray:
+        """Which blocks the next step updates, a boolean array of blocks (all True without skipping)."""
+        if not self.use_skip:
+            return np.ones((-(-self.p.nx // BLOCK), -(-self.p.ny // BLOCK)), bool)
+        shape = self.awake_next.shape
+        awake = np.zeros(shape[0] * shape[1], bool)
+        awake[self.block_list.to_numpy()[: self.n_awake[None]]] = True
+        return awake.reshape(shape)
 
     def counters(self) -> tuple[int, int]:
         """(injected, outflow) quanta since the start."""
