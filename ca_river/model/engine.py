@@ -230,7 +230,7 @@ class EngineCore:
             blocks = (-(-p.nx // BLOCK), -(-p.ny // BLOCK))
             self.awake_next = _place(builder, ti.i32, blocks)          # wake flags for the next step
             self.block_list = _place(builder, ti.i32, (blocks[0] * blocks[1],))   # this step's awake blocks
-            self.n_awake = _place(builder, ti.i32, ())                 # how many of block_list are set
+            self.n_awake = _place(builder, ti.i64, ())   # how many of block_list are set (i64: see hash_key)
 
     def _jet_fields(self, p: Params, builder) -> None:
         n_jet = (len(p.jet_cells),)
@@ -307,7 +307,7 @@ class EngineCore:
             if ti.static(self.use_skip):
                 # the awake blocks' cells only; every pass is gather-form (a cell writes only
                 # itself), so the order of the list, filled by an atomic counter, changes no bit
-                for t in range(self.n_awake[None] * BLOCK * BLOCK):
+                for t in range(ti.cast(self.n_awake[None], ti.i32) * BLOCK * BLOCK):
                     i, j = ti_block_cell(self, t)
                     if i < self.p.nx and j < self.p.ny:
                         self._cell_pass(pass_, step, i, j)
