@@ -39,13 +39,14 @@ from ca_river.model.terms.blocks import ti_is_awake, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
 from ca_river.model.terms.erosion import ti_lifted
 from ca_river.model.terms.failure import ti_fails, ti_released
-from ca_river.model.terms.friction import ti_bounded, ti_brake
+from ca_river.model.terms.friction import ti_bounded, ti_brake, ti_brake_with
 from ca_river.model.terms.gather import ti_gather
 from ca_river.model.terms.gravity import ti_gained_speed
 from ca_river.model.terms.intmath import ti_dilute, ti_isqrt
 from ca_river.model.terms.rounding import ti_fractions, ti_shares
-from ca_river.model.terms.settling import ti_deposit, ti_is_thick, ti_settles
+from ca_river.model.terms.settling import ti_deposit, ti_is_thick, ti_settles, ti_settles_at
 from ca_river.model.terms.source import ti_pour
+from ca_river.model.terms import species
 from ca_river.model.terms.survey import ti_survey
 from ca_river.model.terms.transport import ti_heading, ti_weight
 
@@ -188,6 +189,7 @@ class Engine:
         self.counts_outflow = self.open_edge or self.open_far_end
         self.use_wall_friction = p.wall_friction_slope > 0
         self.use_skip = p.skip_frozen
+        self.use_species = p.two_sizes
 
     def _state_fields(self, p: Params, builder) -> None:
         n = (p.nx, p.ny)
@@ -203,11 +205,22 @@ class Engine:
             self.rest_slope = _place(builder, ti.i64, n)
         if self.use_wall:
             self.wall = _place(builder, ti.i32, n)
+        if self.use_species:
+            self._species_fields(n, builder)
         if self.use_skip:
             # a block sleeps while nothing moved or changed within AWAKE_HALO cells of it last step
             blocks = (-(-p.nx // BLOCK), -(-p.ny // BLOCK))
             self.awake = _place(builder, ti.i32, blocks)
             self.awake_next = _place(builder, ti.i32, blocks)
+
+    def _species_fields(self, n: tuple, builder) -> None:
+        """grains.two_sizes: the coarse quanta of the layer, the active layer and the substrate
+        (:mod:`~.terms.species`), their scratch, the coarse shares sent and the coarse counters."""
+        self.mobile_c, self.active_c, self.sub_c = (_place(builder, ti.i32, n) for _ in range(3))
+        self.mobile_c2, self.active_c2, self.sub_c2 = (_place(builder, ti.i32, n) for _ in range(3))
+        self.send_c = _place(builder, ti.i32, n + (8,))
+        (self.step_out_c, self.step_in_c, self.total_out_c,
+         self.total_in_c) = (_place(builder, ti.i64, ()) for _ in range(4))
 
     def _jet_fields(self, p: Params, builder) -> None:
         n_jet = (len(p.jet_cells),)
@@ -309,7 +322,7 @@ class Engine:
                 slow = self._is_slow(i, j)
                 thick = ti_is_thick(self.p, mc)
                 at_rest = self.vel_x[i, j] == 0 and self.vel_y[i, j] == 0
-                if slow and not self._flying(i, j) and ti_settles(self.p, mc, surface, steepest, rest, thick, at_rest):
+                if slow and not self._flying(i, j) and self._settles(i, j, mc, surface, steepest, rest, thick, at_rest):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
                     h_new = hc + dep
                     m_new = mc - dep
@@ -331,6 +344,8 @@ class Engine:
         vy_out = 0
         for k in ti.static(range(8)):
             self.send[i, j, k] = 0
+        if ti.static(self.use_species):
+            self._species_exchange(step, i, j)
         if m > 0 and not ti_is_wall(self, i, j):
             vx = ti.i64(self.vel_x[i, j])
             vy = ti.i64(self.vel_y[i, j])
@@ -340,12 +355,15 @@ class Engine:
                 rest = self._rest(i, j)
                 speed = ti_gained_speed(self.p, vx, vy, _speed(vx, vy), surface, dropq)
                 if not self._flying(i, j):
-                    speed -= ti_brake(self, m, rest)
+                    speed -= self._brake(i, j, m, rest)
                 speed, capped = ti_bounded(self.p, speed, surface, rest)
                 if capped:
                     self.step_cap[None] += 1   # the speed cap (the time-step limit) binds here
                 frac = ti_fractions(weight, total)
-                self._send(i, j, ti_shares(self, step, i, j, ti.i64(m) * speed, frac))
+                share = ti_shares(self, step, i, j, ti.i64(m) * speed, frac)
+                self._send(i, j, share)
+                if ti.static(self.use_species):
+                    self._send_coarse(step, i, j, m, share)
                 vx_out, vy_out = ti_heading(frac, speed)
             if ti.static(self.use_flight):
                 self.flight2[i, j] = ti.max(self.flight[i, j] - 1, 0)
@@ -396,6 +414,8 @@ class Engine:
         self.vel_y[i, j] = vy
         if ti.static(self.use_flight):
             self.flight[i, j] = fly
+        if ti.static(self.use_species):
+            self._gather_coarse(i, j)
 
     @ti.func
     def _source(self, k, inject_before, inject_after):
@@ -403,6 +423,8 @@ class Engine:
         add = ti_pour(self, k, inject_before, inject_after)
         if add > 0:
             self.step_in[None] += add
+            if ti.static(self.use_species):
+                self._pour_coarse(k, inject_before, inject_after, add)
             if ti.static(self.use_skip):
                 c = self.jet_cell[k]
                 ti_wake_around(self, c[0], c[1])
@@ -421,6 +443,98 @@ class Engine:
             self.step_in[None] = 0
             self.total_cap[None] += self.step_cap[None]
             self.step_cap[None] = 0
+            if ti.static(self.use_species):
+                self.total_out_c[None] += self.step_out_c[None]
+                self.total_in_c[None] += self.step_in_c[None]
+                self.step_out_c[None] = 0
+                self.step_in_c[None] = 0
+
+    # ---- two grain sizes (grains.two_sizes, terms/species.py) ---------------------------------
+    @ti.func
+    def _settles(self, i, j, mc, surface, steepest, rest, thick, at_rest):
+        """Pass 1's settling test, with the layer's species-dependent thresholds when there are two sizes."""
+        stop = False
+        if ti.static(self.use_species):
+            shift = species.ti_stop_shift(self.p, mc, self.mobile_c[i, j], self.static[i, j], self.active_c[i, j])
+            stop = ti_settles_at(self.p, mc, surface, steepest, rest + shift, thick, at_rest,
+                                 ti.i64(self.p.stop_slope) + shift, species.ti_h_stop(self.p, mc, self.mobile_c[i, j]))
+        else:
+            stop = ti_settles(self.p, mc, surface, steepest, rest, thick, at_rest)
+        return stop
+
+    @ti.func
+    def _brake(self, i, j, m, rest):
+        brake = ti.i64(0)
+        if ti.static(self.use_species):
+            brake = ti_brake_with(self, m, rest, species.ti_h_stop(self.p, m, self.mobile_c2[i, j]))
+        else:
+            brake = ti_brake(self, m, rest)
+        return brake
+
+    @ti.func
+    def _species_exchange(self, step, i, j):
+        """Pass 2, first: the coarse quanta of pass 1's exchange with the ground (its static height change)."""
+        h = self.static[i, j]
+        dh = self.static2[i, j] - h
+        mc = ti.i64(self.mobile_c[i, j])
+        ac = ti.i64(self.active_c[i, j])
+        sc = ti.i64(self.sub_c[i, j])
+        la = self.p.active_quanta
+        if dh < 0:
+            got, ac, sc = species.ti_take(h, ac, sc, -dh, la, self._draw(species.SALT_ACTIVE, step, i, j),
+                                          self._draw(species.SALT_SUB, step, i, j),
+                                          self._draw(species.SALT_REFILL, step, i, j))
+            mc += got
+        elif dh > 0:
+            dc = species.ti_deposited_coarse(self.p, self.mobile[i, j], mc, dh,
+                                             self._draw(species.SALT_DEPOSIT, step, i, j))
+            ac, sc = species.ti_put(h, ac, sc, dh, dc, la, self._draw(species.SALT_BURY, step, i, j))
+            mc -= dc
+        self.mobile_c2[i, j] = ti.cast(mc, ti.i32)
+        self.active_c2[i, j] = ti.cast(ac, ti.i32)
+        self.sub_c2[i, j] = ti.cast(sc, ti.i32)
+        for k in ti.static(range(8)):
+            self.send_c[i, j, k] = 0
+
+    @ti.func
+    def _draw(self, salt: ti.template(), step, i, j):
+        return species.ti_species_draw(self, salt, step, i, j)
+
+    @ti.func
+    def _send_coarse(self, step, i, j, m, share):
+        """Pass 2: the coarse quanta of each share, and those that leave by an open edge."""
+        coarse = species.ti_coarse_shares(m, self.mobile_c2[i, j], share, self._draw(species.SALT_SEND, step, i, j))
+        lost = 0
+        for k in ti.static(range(8)):
+            self.send_c[i, j, k] = coarse[k]
+            if ti.static(self.counts_outflow):
+                if not ti_inside(self, i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])):
+                    lost += coarse[k]
+        if ti.static(self.counts_outflow):
+            if lost > 0:
+                self.step_out_c[None] += ti.i64(lost)
+
+    @ti.func
+    def _gather_coarse(self, i, j):
+        """Pass 3: the coarse quanta that stayed plus those received; the ground's from pass 2."""
+        coarse = self.mobile_c2[i, j]
+        for k in ti.static(range(8)):
+            coarse -= self.send_c[i, j, k]
+            si, sj = i - ti.static(NEIGH8[k][0]), j - ti.static(NEIGH8[k][1])
+            if ti_inside(self, si, sj):
+                coarse += self.send_c[si, sj, k]
+        self.mobile_c[i, j] = coarse
+        self.active_c[i, j] = self.active_c2[i, j]
+        self.sub_c[i, j] = self.sub_c2[i, j]
+
+    @ti.func
+    def _pour_coarse(self, k, inject_before, inject_after, add):
+        """Pass 4: the coarse quanta among jet cell k's poured ones."""
+        c = self.jet_cell[k]
+        add_c = species.ti_poured_coarse(self.p, inject_before, inject_after, self.jet_weight[k],
+                                         ti.i64(self.p.jet_weight_total), add)
+        self.mobile_c[c] += ti.cast(add_c, ti.i32)
+        self.step_in_c[None] += add_c
 
     # ---- host side -------------------------------------------------------------
     def advance(self, steps: int) -> None:
@@ -449,6 +563,8 @@ class Engine:
                "vel_x": self.vel_x.to_numpy(), "vel_y": self.vel_y.to_numpy()}
         if self.use_flight:
             out["flight"] = self.flight.to_numpy()
+        if self.use_species:
+            out.update(mobile_c=self.mobile_c.to_numpy(), active_c=self.active_c.to_numpy(), sub_c=self.sub_c.to_numpy())
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
@@ -462,6 +578,9 @@ class Engine:
         self.vel_y.from_numpy(state.get("vel_y", np.zeros_like(state["static"])).astype(np.int32))
         if self.use_flight:
             self.flight.from_numpy(state.get("flight", np.zeros_like(state["static"])).astype(np.int32))
+        if self.use_species:   # missing species fields: every grain is fine
+            for name in species.FIELDS:
+                getattr(self, name).from_numpy(state.get(name, np.zeros_like(state["static"])).astype(np.int32))
 
     def counters(self) -> tuple[int, int]:
         """(injected, outflow) quanta since the start."""
@@ -470,6 +589,14 @@ class Engine:
     def set_counters(self, injected: int, outflow: int) -> None:
         self.total_in[None] = injected
         self.total_out[None] = outflow
+
+    def coarse_counters(self) -> tuple[int, int]:
+        """(injected, outflow) coarse quanta since the start (grains.two_sizes)."""
+        return int(self.total_in_c[None]), int(self.total_out_c[None])
+
+    def set_coarse_counters(self, injected: int, outflow: int) -> None:
+        self.total_in_c[None] = injected
+        self.total_out_c[None] = outflow
 
     def speed_cap_hits(self) -> int:
         """Cell-steps since the start where the speed cap ``vmax`` bound (a layer would have moved
@@ -484,5 +611,7 @@ class Engine:
         st = self.state()
         on = int(st["static"].sum(dtype=np.int64) + st["mobile"].sum(dtype=np.int64))
         injected, outflow = self.counters()
-        return {"injected": injected, "on_lattice": on, "outflow": outflow,
-                "residual": injected - on - outflow}
+        balance = {"injected": injected, "on_lattice": on, "outflow": outflow, "residual": injected - on - outflow}
+        if self.use_species:
+            balance.update(species.coarse_balance(st, *self.coarse_counters()))
+        return balance

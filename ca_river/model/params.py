@@ -99,6 +99,15 @@ class Params:
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
     serial_max_cells: int = 0         # lattices up to this many cells step serially, several steps per launch (CPU)
+    # grains.two_sizes (issue 18): two grain classes; off, none of these is read
+    two_sizes: bool = False
+    coarse_q16: int = 0               # coarse share of the poured quanta, fixed point / 65536
+    active_quanta: int = 1            # thickness of the static surface's active layer (one coarse grain)
+    sieve_quanta: int = 0             # layers thicker than this deposit their fines first
+    h_stop_extra: int = 0             # h_stop of a pure coarse layer minus the fine one's (quanta)
+    shift_cf: int = 0                 # stopping-slope shifts (slope units): coarse on fine, fine on coarse,
+    shift_fc: int = 0                 #   coarse on coarse (fine on fine: 0, the material's own angles)
+    shift_cc: int = 0
     # host arrays
     rest_slope_field: np.ndarray | None = field(repr=False, default=None)
     wall: np.ndarray | None = field(repr=False, default=None)
@@ -175,6 +184,8 @@ def make_params(scene: dict) -> Params:
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
+    if scene["grains"]["two_sizes"]:
+        _grain_params(p, scene, qpc)
     if p.quenched_noise:
         rng = np.random.default_rng([p.seed, 0x5EED])
         phi = phi0 + rng.uniform(-1.0, 1.0, size=(nx, ny)) * rules["quenched_noise_deg"]
@@ -201,6 +212,18 @@ def make_params(scene: dict) -> Params:
             p.wall = ((ii - centre) ** 2 + (jj - centre) ** 2 > radius * radius).astype(np.int32)
         _make_jet(p, ii, jj, ci, cj, max(src["jet_radius_cm"] / dx, 0.5))
     return p
+
+
+def _grain_params(p: Params, scene: dict, qpc: int) -> None:
+    """The integer constants of the two grain classes (``grains.*``)."""
+    grains, phi1 = scene["grains"], scene["material"]["stop_angle_deg"]
+    p.two_sizes = True
+    p.coarse_q16 = round(grains["coarse_share"] * 65536)
+    p.active_quanta = max(1, round(grains["coarse_size_cm"] / p.q_cm))
+    p.sieve_quanta = round(grains["sieve_cm"] / p.q_cm)
+    p.h_stop_extra = round(p.h_stop_quanta * (grains["size_ratio"] - 1.0))
+    p.shift_cf, p.shift_fc, p.shift_cc = (tan_slope(phi1 + grains[k], qpc) - p.stop_slope for k in
+                                          ("coarse_on_fine_deg", "fine_on_coarse_deg", "coarse_on_coarse_deg"))
 
 
 def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float) -> None:

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from ca_river.model.params import NEIGH8, Params, seed_key
-from ca_river.model.terms import erosion, failure, friction, gather, gravity, rounding, settling, source, transport
+from ca_river.model.terms import erosion, failure, friction, gather, gravity, rounding, settling, source, species, transport
 from ca_river.model.terms.boundaries import Masks, pad
 from ca_river.model.terms.intmath import dilute, isqrt
 from ca_river.model.terms.survey import survey
@@ -89,6 +89,11 @@ class ReferenceStepper:
         zero = np.zeros(shape, dtype=np.int64)
         self.static, self.mobile, self.vel_x, self.vel_y = zero.copy(), zero.copy(), zero.copy(), zero.copy()
         self.flight = zero.copy() if self.use_flight else None
+        self.two_sizes = bool(p.two_sizes)
+        if self.two_sizes:   # grains.two_sizes: the coarse quanta of layer, active layer and substrate
+            self.mobile_c, self.active_c, self.sub_c = zero.copy(), zero.copy(), zero.copy()
+        self.total_in_c = 0
+        self.total_out_c = 0
         self.total_in = 0
         self.total_out = 0
         self.total_cap = 0          # cell-steps where the speed cap vmax bound (a diagnostic)
@@ -112,12 +117,16 @@ class ReferenceStepper:
         self.vel_y = np.array(state.get("vel_y", zeros), dtype=np.int64)
         if self.use_flight:
             self.flight = np.array(state.get("flight", zeros), dtype=np.int64)
+        if self.two_sizes:
+            for name in species.FIELDS:
+                setattr(self, name, np.array(state.get(name, zeros), dtype=np.int64))
         for name in self._fields():
             if getattr(self, name).shape != self.shape:
                 raise ValueError(f"state[{name!r}] has shape {getattr(self, name).shape}, not {self.shape}")
 
     def _fields(self) -> list[str]:
-        return ["static", "mobile", "vel_x", "vel_y"] + (["flight"] if self.use_flight else [])
+        return (["static", "mobile", "vel_x", "vel_y"] + (["flight"] if self.use_flight else [])
+                + (list(species.FIELDS) if self.two_sizes else []))
 
     def state(self) -> dict[str, np.ndarray]:
         """The lattice state as ``np.int32`` arrays, the same keys as ``Engine.state()``."""
@@ -132,6 +141,14 @@ class ReferenceStepper:
         self.total_in = int(injected)
         self.total_out = int(outflow)
 
+    def coarse_counters(self) -> tuple[int, int]:
+        """(injected, outflow) coarse quanta since the start (grains.two_sizes)."""
+        return int(self.total_in_c), int(self.total_out_c)
+
+    def set_coarse_counters(self, injected: int, outflow: int) -> None:
+        self.total_in_c = int(injected)
+        self.total_out_c = int(outflow)
+
     def speed_cap_hits(self) -> int:
         """Cell-steps where gravity would have pushed a layer past ``vmax`` (as the engine counts them)."""
         return int(self.total_cap)
@@ -143,8 +160,10 @@ class ReferenceStepper:
         """Exact mass bookkeeping in quanta: injected = on lattice + outflow + residual."""
         on = int(self.static.sum() + self.mobile.sum())
         injected, outflow = self.counters()
-        return {"injected": injected, "on_lattice": on, "outflow": outflow,
-                "residual": injected - on - outflow}
+        balance = {"injected": injected, "on_lattice": on, "outflow": outflow, "residual": injected - on - outflow}
+        if self.two_sizes:
+            balance.update(species.coarse_balance(self.state(), *self.coarse_counters()))
+        return balance
 
     # ---- stepping ------------------------------------------------------------------
     def advance(self, steps: int) -> None:
@@ -166,20 +185,30 @@ class ReferenceStepper:
         """
         vel_x, vel_y = self.vel_x.copy(), self.vel_y.copy()
         h2, m2, surface = self._exchange(vel_x, vel_y)                          # 1
-        shares, vel2_x, vel2_y, flight2, step_out = self._motion(step_index, h2, m2, surface, vel_x, vel_y)  # 2
+        coarse = self._species_exchange(step_index, h2) if self.two_sizes else None   # 2, first (two sizes)
+        shares, vel2_x, vel2_y, flight2, step_out = self._motion(step_index, h2, m2, surface, vel_x, vel_y, coarse)  # 2
         mass, vx_new, vy_new, fly_new = gather.gather(self.masks, m2, shares, vel2_x, vel2_y, flight2)      # 3
         active = self.active        # wall cells keep everything they had
         new = {"static": np.where(active, h2, self.static), "mobile": np.where(active, mass, self.mobile),
                "vel_x": np.where(active, vx_new, vel_x), "vel_y": np.where(active, vy_new, vel_y)}
         if self.use_flight:
             new["flight"] = np.where(active, fly_new, self.flight)
+        if self.two_sizes:
+            self._gather_coarse(new, coarse)
+            step_in_c = self._pour_coarse(step_index, new)
         step_in = source.pour(self.p, self.p.injected_by_step(step_index), self.p.injected_by_step(step_index + 1),
                               new["mobile"], new["vel_x"], new["vel_y"], new.get("flight"))      # 4
         self.scratch = {"static2": h2, "mobile2": m2, "surf": surface, "vel2_x": vel2_x, "vel2_y": vel2_y,
                         "send": np.stack(shares, axis=-1)}
         if self.use_flight:
             self.scratch["flight2"] = flight2
+        if self.two_sizes:
+            self.scratch.update(mobile_c2=coarse[0], active_c2=coarse[1], sub_c2=coarse[2],
+                                send_c=np.stack(self._coarse_send, axis=-1))
         self._commit(step_index, new, step_in, step_out)                       # 5
+        if self.two_sizes:
+            self.total_in_c += step_in_c
+            self.total_out_c += self._coarse_out
 
     def _exchange(self, vel_x, vel_y):
         """Pass 1 (updates ``vel_x``, ``vel_y`` in place where grains join at rest)."""
@@ -195,7 +224,7 @@ class ReferenceStepper:
         landed = (self.flight <= 0) if self.use_flight else True
         thick = settling.is_thick(p, m)
         at_rest = (self.vel_x == 0) & (self.vel_y == 0)
-        stop = layer & slow & landed & settling.settles(p, m, surface, steepest, rest, thick, at_rest)
+        stop = layer & slow & landed & self._settles(m, surface, steepest, rest, thick, at_rest)
         dep = settling.deposit(m, capacity)
         h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
         if p.erosion_q16 > 0:
@@ -208,15 +237,20 @@ class ReferenceStepper:
         vel_y[...] = np.where(joined, dilute(vel_y, m, m_safe), vel_y)
         return h2, m2, surface
 
-    def _motion(self, step_index, h2, m2, surface, vx, vy):
-        """Pass 2: (shares, vel2_x, vel2_y, flight2, outflow of the step)."""
+    def _motion(self, step_index, h2, m2, surface, vx, vy, coarse=None):
+        """Pass 2: (shares, vel2_x, vel2_y, flight2, outflow of the step); with two sizes (``coarse``:
+        pass 2's species exchange) also the coarse shares and their outflow, kept in ``_coarse_send``."""
         p, rest = self.p, self.rest
         moving = (m2 > 0) & self.active
         weights, dropq, total = self._weights(h2 + m2, vx, vy)
         go = moving & (total > 0)
         speed = gravity.gained_speed(p, vx, vy, isqrt(vx * vx + vy * vy), surface, dropq)
         flying = (self.flight > 0) if self.use_flight else np.zeros(self.shape, dtype=bool)
-        speed = np.where(flying, speed, speed - friction.brake(p, m2, rest, go))
+        if coarse is None:
+            loss = friction.brake(p, m2, rest, go)
+        else:
+            loss = friction.brake_with(p, m2, rest, go, species.h_stop(p, m2, coarse[0]))
+        speed = np.where(flying, speed, speed - loss)
         speed, capped = friction.bounded(p, speed, surface, rest)
         self.total_cap += int((go & capped).sum())
         fracs = rounding.fractions(weights, np.where(go, total, 1))
@@ -226,9 +260,73 @@ class ReferenceStepper:
             lost = sum(np.where(self.masks.nb(self.masks.outside, di, dj), s, 0) for (di, dj), s in zip(NEIGH8, shares))
             step_out = int(lost[lost > 0].sum())
         vel2_x, vel2_y = transport.heading(fracs, speed, go)
+        if coarse is not None:
+            self._send_coarse(step_index, m2, coarse[0], shares, go)
         # the kernel writes flight2 only where mass moves; elsewhere it is never read
         flight2 = np.where(moving, np.maximum(self.flight - 1, 0), 0) if self.use_flight else None
         return shares, vel2_x, vel2_y, flight2, step_out
+
+    # ---- two grain sizes (grains.two_sizes, terms/species.py) ---------------------------------
+    def _settles(self, m, surface, steepest, rest, thick, at_rest):
+        """Pass 1's settling test, with the species-dependent thresholds when there are two sizes."""
+        p = self.p
+        if not self.two_sizes:
+            return settling.settles(p, m, surface, steepest, rest, thick, at_rest)
+        shift = species.stop_shift(p, m, self.mobile_c, self.static, self.active_c)
+        return settling.settles_at(p, m, surface, steepest, rest + shift, thick, at_rest, p.stop_slope + shift,
+                                   species.h_stop(p, m, self.mobile_c))
+
+    def _draw(self, salt, step_index):
+        return species.species_draw(self.key, salt, step_index, self.cells)
+
+    def _species_exchange(self, step_index, h2):
+        """The coarse quanta of pass 1's exchange with the ground: (mobile_c2, active_c2, sub_c2)."""
+        p, h, mc, ac, sc = self.p, self.static, self.mobile_c, self.active_c, self.sub_c
+        dh = h2 - h
+        la = p.active_quanta
+        got, ac_taken, sc_taken = species.take(h, ac, sc, np.maximum(-dh, 0), la, self._draw(species.SALT_ACTIVE, step_index),
+                                               self._draw(species.SALT_SUB, step_index),
+                                               self._draw(species.SALT_REFILL, step_index))
+        dep = np.maximum(dh, 0)
+        dc = species.deposited_coarse(p, self.mobile, mc, dep, self._draw(species.SALT_DEPOSIT, step_index))
+        ac_put, sc_put = species.put(h, ac, sc, dep, dc, la, self._draw(species.SALT_BURY, step_index))
+        takes, puts = dh < 0, dh > 0
+        mc2 = np.where(takes, mc + got, np.where(puts, mc - dc, mc))
+        ac2 = np.where(takes, ac_taken, np.where(puts, ac_put, ac))
+        sc2 = np.where(takes, sc_taken, np.where(puts, sc_put, sc))
+        return mc2, ac2, sc2
+
+    def _send_coarse(self, step_index, m2, mc2, shares, go):
+        """Pass 2: the coarse quanta of each share (``_coarse_send``) and the step's coarse outflow."""
+        sent = species.coarse_shares(m2, mc2, shares, self._draw(species.SALT_SEND, step_index), go)
+        self._coarse_send = sent
+        self._coarse_out = 0
+        if self.counts_outflow:
+            lost = sum(np.where(self.masks.nb(self.masks.outside, di, dj), s, 0) for (di, dj), s in zip(NEIGH8, sent))
+            self._coarse_out = int(lost[lost > 0].sum())
+
+    def _gather_coarse(self, new, coarse):
+        """Pass 3: the coarse quanta that stayed plus those received, and the ground's (walls keep theirs)."""
+        mc2, ac2, sc2 = coarse
+        sent = self._coarse_send
+        got = mc2 - sum(sent)
+        for (di, dj), s in zip(NEIGH8, sent):
+            got = got + self.masks.nb(pad(s), -di, -dj)
+        active = self.active
+        new.update(mobile_c=np.where(active, got, self.mobile_c), active_c=np.where(active, ac2, self.active_c),
+                   sub_c=np.where(active, sc2, self.sub_c))
+
+    def _pour_coarse(self, step_index, new) -> int:
+        """Pass 4: the coarse quanta among the jet cells' poured ones (in place on ``new``); their number."""
+        p = self.p
+        before, after = p.injected_by_step(step_index), p.injected_by_step(step_index + 1)
+        wt = np.asarray(p.jet_weights, dtype=np.int64)
+        wsum = int(wt.sum())
+        add = (after * wt) // wsum - (before * wt) // wsum
+        add_c = np.where(add > 0, species.poured_coarse(p, before, after, wt, wsum, add), 0)
+        cells = np.asarray(p.jet_cells, dtype=np.int64)
+        new["mobile_c"][cells[:, 0], cells[:, 1]] += add_c
+        return int(add_c.sum())
 
     def _weights(self, hc, vx, vy):
         """Transport weights, free-surface drops (0 towards a wall) and their total."""

@@ -75,6 +75,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "h_stop_cm": Key(0.04, float, "cm", "thin-layer scale c of h_stop(s) = c (tan Phi0 - s)/(s - tan Phi1) (about two grains): a slow layer thinner than h_stop(slope) stops", 0.0, 10.0),
         "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain)", 0.0, 1e3),
     },
+    "grains": {
+        "two_sizes": Key(False, bool, "-", "two grain classes (issue 18): fine, the material above (d about 0.2 mm), and coarse; the rolling layer and the static surface carry their coarse quanta, with species-dependent stopping and kinetic sieving (off: one size, nothing compiled)"),
+        "coarse_share": Key(0.3, float, "-", "volume share of coarse grains in the poured sand (grains.two_sizes only)", 0.0, 1.0),
+        "size_ratio": Key(2.0, float, "-", "coarse grain diameter over fine grain diameter; h_stop grows with the layer's mean diameter (grains.two_sizes only)", 1.0, 10.0),
+        "coarse_size_cm": Key(0.04, float, "cm", "coarse grain diameter: the thickness of the static surface's active layer (grains.two_sizes only)", 0.0, 10.0, lo_open=True),
+        "coarse_on_fine_deg": Key(-2.0, float, "deg", "shift of the stopping angles (Phi1, and Phi0 for a layer come to rest) of coarse grains rolling on a fine surface; negative: coarse rolls on (grains.two_sizes only)", -10.0, 10.0),
+        "fine_on_coarse_deg": Key(2.0, float, "deg", "shift of the stopping angles of fine grains rolling on a coarse surface; positive: fine is caught (grains.two_sizes only)", -10.0, 10.0),
+        "coarse_on_coarse_deg": Key(1.0, float, "deg", "shift of the stopping angles of coarse grains on a coarse surface (the pure coarse species' repose angle against the fine one's; grains.two_sizes only)", -10.0, 10.0),
+        "sieve_cm": Key(0.06, float, "cm", "kinetic sieving: a rolling layer thicker than this is sorted, fines at its base, so it deposits its fines first (thinner: mixed, deposits in proportion; grains.two_sizes only); 0: always sorted", 0.0, 10.0),
+    },
     "boundary": {
         "kind": Key("bcii", str, "-", "bcii: open table; bci: closed cylinder; box: closed square; hele_shaw: a quasi-2D cell (a flat base lattice.size_cm long, a vertical side wall at x = 0, two glass plates boundary.gap_cm apart, the far end open)", choices=("bcii", "bci", "box", "hele_shaw")),
         "radius_cm": Key(5.0, float, "cm", "cylinder radius (bci only)", 0.0, 1e4, lo_open=True),
@@ -273,6 +283,7 @@ def _check_consistency(scene: dict) -> None:
         raise SceneError(
             f"material.stop_angle_deg = {mat['stop_angle_deg']:g} is above material.rest_angle_deg = "
             f"{mat['rest_angle_deg']:g}: the stop angle Phi1 must not exceed the rest angle Phi0.")
+    _check_grains(scene)
     cells_side, across = lattice_shape(scene)
     if cells_side < 8:
         raise SceneError(f"lattice.size_cm / lattice.dx_cm gives {cells_side} cells a side; at least 8 are needed.")
@@ -313,6 +324,18 @@ def _check_consistency(scene: dict) -> None:
     if not hele_shaw and (abs(src["x_cm"]) > half or abs(src["y_cm"]) > half):
         raise SceneError(f"the impact point ({src['x_cm']:g}, {src['y_cm']:g}) cm lies off the lattice (half-size {half:g} cm).")
     _check_resolvable(scene)
+
+
+def _check_grains(scene: dict) -> None:
+    """Refuse stopping-angle shifts that would take a stopping angle to 0 degrees or below."""
+    grains, mat = scene["grains"], scene["material"]
+    if not grains["two_sizes"]:
+        return
+    for key in ("coarse_on_fine_deg", "fine_on_coarse_deg", "coarse_on_coarse_deg"):
+        if mat["stop_angle_deg"] + grains[key] <= 0.0:
+            raise SceneError(f"grains.{key} = {grains[key]:g} takes the stop angle material.stop_angle_deg = "
+                             f"{mat['stop_angle_deg']:g} to {mat['stop_angle_deg'] + grains[key]:g} deg; the shifted "
+                             "angle must stay above 0.")
 
 
 #: Cells across the poured pile's radius the flank needs (issue 15: 4.7 cells gave a 33.3 deg flank at

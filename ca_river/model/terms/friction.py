@@ -4,7 +4,8 @@ Out of flight a layer of m quanta loses g dt mu per step, with
 
 - mu = tan Phi1 (Coulomb), or with ``rules.thin_friction`` Pouliquen's
   mu(m) = tan Phi1 + (tan Phi0 - tan Phi1) c / (m + c), the inverse of h_stop (a thin layer
-  brakes on slopes below Phi0; c = ``material.h_stop_cm``);
+  brakes on slopes below Phi0; c = ``material.h_stop_cm``, with ``grains.two_sizes`` the
+  layer's own, growing with its coarse fraction, :mod:`.species`);
 - plus, in a Hele-Shaw cell with ``boundary.wall_friction`` = mu_w > 0, the glass plates'
   mu_w m / w (Taberlet et al. 2003; w = ``boundary.gap_cm``; compiled only then).
 
@@ -31,9 +32,14 @@ _SHIFT = 1 << 32
 @ti.func
 def ti_brake(eng: ti.template(), m, rest):
     """The speed a non-flying layer of ``m`` quanta loses this step (velocity units)."""
+    return ti_brake_with(eng, m, rest, ti.i64(eng.p.h_stop_quanta))
+
+
+@ti.func
+def ti_brake_with(eng: ti.template(), m, rest, c):
+    """:func:`ti_brake` with the layer's own thin-layer scale ``c`` (quanta; two grain sizes)."""
     brake = ti.i64(0)
     if ti.static(eng.p.thin_friction):
-        c = ti.i64(eng.p.h_stop_quanta)
         mu = ti.i64(eng.p.stop_slope) + (rest - ti.i64(eng.p.stop_slope)) * c // (ti.i64(m) + c)
         brake = ti_sdiv(mu * ti.i64(eng.p.gravity_gain), ti.i64(_SHIFT))
     else:
@@ -46,8 +52,12 @@ def ti_brake(eng: ti.template(), m, rest):
 
 def brake(p, m, rest, go):
     """:func:`ti_brake` for every cell (``go``: where the layer moves; elsewhere unused)."""
+    return brake_with(p, m, rest, go, int(p.h_stop_quanta))
+
+
+def brake_with(p, m, rest, go, c):
+    """:func:`ti_brake_with` for every cell (``c``: a scalar or an array)."""
     if p.thin_friction:
-        c = int(p.h_stop_quanta)
         mu = p.stop_slope + (rest - p.stop_slope) * c // np.where(go, m + c, 1)
         loss = sdiv(mu * p.gravity_gain, _SHIFT)
     else:

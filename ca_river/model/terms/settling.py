@@ -16,6 +16,9 @@ layer that has come to a full stop (v = 0) is held by static friction like a thi
 without that, thick layers stopped by friction on slopes between Phi1 and Phi0 stayed
 mobile at zero speed for ever (session 4: 71 cells of a 3 cm pile, 3 s after the pour).
 
+With ``grains.two_sizes`` the layer's own tan Phi1, tan Phi0 and c come from its coarse
+fraction and its surface's (:mod:`.species`).
+
 A settling layer deposits min(m, max(capacity, 0)): never so much that the bed becomes
 steeper than its own Phi0.
 """
@@ -36,13 +39,20 @@ def ti_is_thick(p: ti.template(), mc):
 @ti.func
 def ti_settles(p: ti.template(), mc, surface, steepest, rest, thick, at_rest):
     """Whether a slow, landed layer of ``mc`` quanta settles (``at_rest``: its velocity is 0)."""
-    stop = surface < ti.i64(p.stop_slope)
+    return ti_settles_at(p, mc, surface, steepest, rest, thick, at_rest, ti.i64(p.stop_slope),
+                         ti.i64(p.h_stop_quanta))
+
+
+@ti.func
+def ti_settles_at(p: ti.template(), mc, surface, steepest, rest, thick, at_rest, stop_slope, h_stop):
+    """:func:`ti_settles` with the layer's own tan Phi1 and thin-layer scale (two grain sizes)."""
+    stop = surface < stop_slope
     if ti.static(p.rest_static):
         if ti.min(surface, steepest) <= rest and (at_rest or not thick):
             stop = True
     if ti.static(p.thin_layer):
         if not stop and surface < rest and not thick:
-            stop = ti.i64(mc) * (surface - ti.i64(p.stop_slope)) < ti.i64(p.h_stop_quanta) * (rest - surface)
+            stop = ti.i64(mc) * (surface - stop_slope) < h_stop * (rest - surface)
     return stop
 
 
@@ -57,12 +67,17 @@ def is_thick(p, m):
 
 def settles(p, m, surface, steepest, rest, thick, at_rest):
     """:func:`ti_settles` for every cell."""
-    stop = surface < p.stop_slope
+    return settles_at(p, m, surface, steepest, rest, thick, at_rest, p.stop_slope, p.h_stop_quanta)
+
+
+def settles_at(p, m, surface, steepest, rest, thick, at_rest, stop_slope, h_stop):
+    """:func:`ti_settles_at` for every cell (``stop_slope``, ``h_stop``: scalars or arrays)."""
+    stop = surface < stop_slope
     if p.rest_static:
         stop = stop | ((np.minimum(surface, steepest) <= rest) & (at_rest | ~thick))
     if p.thin_layer:
         thin = ~stop & (surface < rest) & ~thick
-        stop = np.where(thin, m * (surface - p.stop_slope) < p.h_stop_quanta * (rest - surface), stop)
+        stop = np.where(thin, m * (surface - stop_slope) < h_stop * (rest - surface), stop)
     return stop
 
 
