@@ -19,6 +19,9 @@ HELE_SHAW = ["boundary.kind=hele_shaw", "lattice.size_cm=3", "boundary.gap_cm=0.
              "material.saltation_cm=0",   # as the built-in scene: the grains land on the heap's top
              "observe.river=false"]
 
+#: grains.two_sizes (issue 18), with a coarse share that leaves both species plenty to move.
+TWO_SIZES = ["grains.two_sizes=true", "grains.coarse_share=0.4"]
+
 SCENES = {
     "bcii_model": ["lattice.size_cm=3", "source.flux_cm3_s=1.0"],
     "bcii_mirrored": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "run.mirror=true"],
@@ -33,6 +36,8 @@ SCENES = {
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
+    "hele_shaw_two_sizes": HELE_SHAW + TWO_SIZES,
+    "bcii_two_sizes_always_sorted": BASE + TWO_SIZES + ["grains.sieve_cm=0", "grains.coarse_share=0.7"],
 }
 
 #: The engine's scratch fields, in the order the passes write them.
@@ -47,6 +52,8 @@ def _attach(eng):
     ref.set_counters(*eng.counters())
     ref.set_speed_cap_hits(eng.speed_cap_hits())
     ref.step_count = eng.step_count
+    if eng.use_species:
+        ref.set_coarse_counters(*eng.coarse_counters())
     return ref
 
 
@@ -69,6 +76,8 @@ def _step_both_and_compare(eng, ref, steps):
         bad = [k for k in a if a[k].dtype != b[k].dtype or not np.array_equal(a[k], b[k])]
         assert not bad, f"step {eng.step_count - 1} (+{n}): {bad} differ; first in {_first_difference(eng, ref)}"
         assert eng.counters() == ref.counters(), f"step {eng.step_count - 1}: counters differ"
+        if eng.use_species:
+            assert eng.coarse_counters() == ref.coarse_counters(), f"step {eng.step_count - 1}: coarse counters differ"
         assert eng.speed_cap_hits() == ref.speed_cap_hits(), f"step {eng.step_count - 1}: speed-cap hits differ"
         assert eng.step_count == ref.step_count
         fell |= bool((ref.static < before).any())
@@ -119,6 +128,11 @@ def _random_state(p, rng):
              "vel_y": np.rint(speed * np.sin(angle)).astype(np.int64)}
     if p.saltation:
         state["flight"] = np.where(rng.random(shape) < 0.3, rng.integers(1, p.flight_steps + 1, shape), 0)
+    if p.two_sizes:   # any coarse content the bounds allow (0 <= coarse <= layer, active layer, substrate)
+        active = np.minimum(static, p.active_quanta)
+        state["mobile_c"] = rng.integers(0, mobile + 1)
+        state["active_c"] = rng.integers(0, active + 1)
+        state["sub_c"] = rng.integers(0, static - active + 1)
     if p.wall is not None:
         for key in state:
             state[key] = np.where(p.wall != 0, 0, state[key])
@@ -133,7 +147,10 @@ def _random_state(p, rng):
     HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],   # flying layers pass vmax
     BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0"],
     BASE + ["rules.preset=wide_saltation"],
-], ids=["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw", "no_river_terms", "wide_saltation"])
+    HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02", "material.saltation_cm=0.6"],   # flying layers pass vmax
+    BASE + TWO_SIZES + ["boundary.kind=bci", "boundary.radius_cm=1"],
+], ids=["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw", "no_river_terms", "wide_saltation",
+        "hele_shaw_two_sizes", "bci_two_sizes"])
 def test_reference_matches_engine_from_a_random_state(sets):
     eng = build(sets)
     p = eng.p

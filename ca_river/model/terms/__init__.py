@@ -47,6 +47,11 @@ TERMS: tuple[Term, ...] = (
     Term("friction", 2, ("rules.thin_friction", "material.h_stop_cm", "boundary.wall_friction",
                          "material.runout_cm")),
     Term("rounding", 2, ("rules.random", "run.mirror", "run.seed")),
+    # grains.two_sizes: the coarse quanta of pass 1's exchange are settled at the start of pass 2
+    # (with pass 1's settling thresholds), then travel with the shares (2), the gather (3), the source (4)
+    Term("species", 2, ("grains.two_sizes", "grains.coarse_share", "grains.size_ratio", "grains.coarse_size_cm",
+                        "grains.coarse_on_fine_deg", "grains.fine_on_coarse_deg", "grains.coarse_on_coarse_deg",
+                        "grains.sieve_cm")),
     Term("gather", 3, ("rules.saltation",)),
     Term("source", 4, ("source.flux_cm3_s", "source.pour_s", "source.jet_radius_cm", "source.drop_height_cm",
                        "material.restitution", "material.saltation_cm", "rules.saltation")),
