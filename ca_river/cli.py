@@ -59,6 +59,13 @@ EXPERIMENT_HELP = {
                     "minutes.",
                     "ca-river experiment convergence --fast",
                     ("fast", "threads")),
+    "segregation": ("Two grain sizes on the Hele-Shaw heap (issue 18): one size and two (per coarse share); x_ci, "
+                    "the coarse share against the distance from the side wall, the roughness ramp and "
+                    "stratification before and after x_ci (segregation.csv, segregation.png).",
+                    "Running time: three 150 s heaps on a 12 cm cell, one thread each, about 2-4 minutes a heap "
+                    "on a busy 2-core machine; --fast: 30 s heaps on a 6 cm cell.",
+                    "ca-river experiment segregation --shares 0.15,0.3",
+                    ("fast", "threads", "shares", "duration_segregation")),
 }
 
 #: The options the experiments share (argparse flags and keywords), by name.
@@ -83,6 +90,10 @@ EXPERIMENT_OPTIONS = {
                                                  help="simulated seconds per heap (default 300)")),
     "phase_diagram": (("--phase-diagram",), dict(type=Path, default=None, metavar="CSV",
                                                  help="a phase_diagram.csv whose r2 and r3 lines are overlaid")),
+    "shares": (("--shares",), dict(default=None, metavar="LIST",
+                                   help="coarse shares of the poured sand, comma-separated (default 0.15,0.3)")),
+    "duration_segregation": (("--duration",), dict(type=float, default=None, metavar="S",
+                                                   help="simulated seconds per heap (default 150)")),
     "threads": (("--threads",), dict(type=int, default=None, metavar="N",
                                      help="CPU threads of each run (default 1, so wall times compare)")),
 }
@@ -438,6 +449,27 @@ def _hele_shaw(args) -> int:
     return 0
 
 
+def _segregation(args) -> int:
+    from ca_river.experiments.segregation import run_segregation
+
+    _check_threads(args)
+    shares = parse_list(args.shares, "--shares") if args.shares else (0.15, 0.3)
+    if any(not 0.0 < s <= 1.0 for s in shares):
+        raise SceneError(f"--shares must lie in (0, 1], not {args.shares}.")
+    duration = args.duration if args.duration is not None else (30.0 if args.fast else 150.0)
+    if duration <= 0:
+        raise SceneError(f"--duration must be positive, not {duration:g}.")
+    out = _experiment_out(args)
+    rows = run_segregation(out, shares=shares, duration_s=duration, size_cm=6.0 if args.fast else 12.0,
+                           threads=args.threads or 1, progress=not args.fast)
+    for r in rows:
+        x_ci = r.get("x_ci_cm")
+        x = f"x_ci = {x_ci:.2f} cm" if x_ci is not None and math.isfinite(x_ci) else "no transition"
+        print(f"{r['case']}: {x}")
+    print(out / "segregation.csv")
+    return 0
+
+
 def _description(kind: str, name: str) -> str:
     from ca_river import data
     from ca_river.model.scene import read_toml
@@ -453,7 +485,7 @@ def _description(kind: str, name: str) -> str:
 COMMANDS = {"run": _run, "sweep": _sweep, "scenes": _scenes, "presets": _presets, "keys": _keys,
             "bench": _bench, "render": _render}
 EXPERIMENTS = {"stability": _stability, "kinematics": _kinematics, "hele-shaw": _hele_shaw,
-               "phase-diagram": _phase_diagram, "convergence": _convergence}
+               "phase-diagram": _phase_diagram, "convergence": _convergence, "segregation": _segregation}
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ca_river.observe import hele_shaw, regimes, river, stopup
+from ca_river.observe import hele_shaw, regimes, river, segregation, stopup
 from ca_river.observe.observables import apex_height_cm, footprint_radius_cm, impact_centre
 from ca_river.observe.river import RiverTracker
 from ca_river.running.io import write_npz
@@ -243,6 +243,37 @@ class HeleShawObserver(Observer):
                                       title, foot_cm=[r["foot_x_cm"] for r in rows])
 
 
+class SegregationObserver(Observer):
+    """Two grain sizes (``grains.two_sizes``): the coarse share of the static surface, over the whole
+    heap and over its near and far halves (distance from the side wall or apex below or above half
+    the heap's size), and of the rolling layer; at the end ``segregation_profile.csv``, the
+    surface's coarse share against the distance."""
+
+    columns = segregation.COLUMNS
+
+    def __init__(self, scene: dict, params):
+        self.scene, self.params = scene, params
+        self.distance = segregation.distance_cm(scene, params)
+
+    def sample(self, sample: Sample, row: dict) -> dict:
+        p, st = self.params, sample.state
+        self.final_state = st            # the last sample's, for the profile at the end
+        half = 0.5 * row["radius_cm"]   # the heap's length on the base, or the pile's foot radius
+        heap = st["static"] > 0
+        mobile = int(st["mobile"].sum(dtype=np.int64))
+        return {"coarse_surface_share": segregation.share_within(st, p, heap),
+                "coarse_share_near": segregation.share_within(st, p, heap & (self.distance < half)),
+                "coarse_share_far": segregation.share_within(st, p, heap & (self.distance >= half)),
+                "coarse_mobile_share": float(st["mobile_c"].sum(dtype=np.int64)) / mobile if mobile else float("nan")}
+
+    def finish(self, run: RunDir, rows: list[dict], summary: dict) -> None:
+        from ca_river.running.io import write_csv
+
+        dist, share = segregation.surface_share_profile(self.scene, self.params, self.final_state)
+        write_csv(run.path / segregation.PROFILE_FILE, ["distance_cm", "coarse_surface_share"],
+                  [{"distance_cm": d, "coarse_surface_share": g} for d, g in zip(dist, share)])
+
+
 def observers_for(scene: dict, params) -> list[Observer]:
     """The observers of a scene, in the order their columns are written.
 
@@ -251,8 +282,11 @@ def observers_for(scene: dict, params) -> list[Observer]:
     them only with ``observe.river``.
     """
     if scene["boundary"]["kind"] == "hele_shaw":
-        return [BulkObserver(params, radius=hele_shaw.heap_length_cm), HeleShawObserver(scene, params)]
-    observers: list[Observer] = [BulkObserver(params)]
-    if scene["observe"]["river"]:
-        observers.append(RiverObserver(scene, params))
+        observers = [BulkObserver(params, radius=hele_shaw.heap_length_cm), HeleShawObserver(scene, params)]
+    else:
+        observers = [BulkObserver(params)]
+        if scene["observe"]["river"]:
+            observers.append(RiverObserver(scene, params))
+    if params.two_sizes:
+        observers.append(SegregationObserver(scene, params))
     return observers

@@ -18,6 +18,7 @@ from ca_river import __version__
 from ca_river.errors import SceneError
 from ca_river.running.invariants import InvariantViolation, check_state
 from ca_river.running.io import atomic_write_text, write_csv, write_json, write_npz
+from ca_river.observe.segregation import snapshot_fields
 from ca_river.running.observers import Sample, observers_for
 from ca_river.running.rundir import RunDir
 from ca_river.model.params import make_params
@@ -303,7 +304,7 @@ class _Run:
         if step % self.snap_steps == 0 or step == self.total_steps:
             write_npz(self.folder.snapshot_path(step), static_cm=static_cm.astype(np.float32),
                       mobile_cm=mobile_cm.astype(np.float32),
-                      time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm))
+                      time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm), **snapshot_fields(p, st))
 
     def check_invariants(self, state: dict) -> None:
         """The invariants of :mod:`ca_river.running.invariants` on this sample's state; on a violation
