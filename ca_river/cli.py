@@ -62,10 +62,11 @@ EXPERIMENT_HELP = {
     "segregation": ("Two grain sizes on the Hele-Shaw heap (issue 18): one size and two (per coarse share); x_ci, "
                     "the coarse share against the distance from the side wall, the roughness ramp and "
                     "stratification before and after x_ci (segregation.csv, segregation.png).",
-                    "Running time: three 150 s heaps on a 12 cm cell, one thread each, about 2-4 minutes a heap "
-                    "on a busy 2-core machine; --fast: 30 s heaps on a 6 cm cell.",
+                    "Running time: six 150 s heaps (one size and two coarse shares, seeds 1 and 2) on a 12 cm "
+                    "cell, one thread each, about 1.5-3 minutes a heap on a busy 2-core machine; --fast: one seed, "
+                    "30 s heaps on a 6 cm cell.",
                     "ca-river experiment segregation --shares 0.15,0.3",
-                    ("fast", "threads", "shares", "duration_segregation")),
+                    ("fast", "threads", "shares", "seeds", "duration_segregation")),
 }
 
 #: The options the experiments share (argparse flags and keywords), by name.
@@ -460,12 +461,13 @@ def _segregation(args) -> int:
     if duration <= 0:
         raise SceneError(f"--duration must be positive, not {duration:g}.")
     out = _experiment_out(args)
+    seeds = parse_list(args.seeds, "--seeds", int) if args.seeds else ((1,) if args.fast else (1, 2))
     rows = run_segregation(out, shares=shares, duration_s=duration, size_cm=6.0 if args.fast else 12.0,
-                           threads=args.threads or 1, progress=not args.fast)
+                           seeds=seeds, threads=args.threads or 1, progress=not args.fast)
     for r in rows:
         x_ci = r.get("x_ci_cm")
         x = f"x_ci = {x_ci:.2f} cm" if x_ci is not None and math.isfinite(x_ci) else "no transition"
-        print(f"{r['case']}: {x}")
+        print(f"{r['case']}, seed {r['seed']}: {x}")
     print(out / "segregation.csv")
     return 0
 

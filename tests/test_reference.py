@@ -37,7 +37,6 @@ SCENES = {
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
     "hele_shaw_two_sizes": HELE_SHAW + TWO_SIZES,
-    "bcii_two_sizes_always_sorted": BASE + TWO_SIZES + ["grains.sieve_cm=0", "grains.coarse_share=0.7"],
 }
 
 #: The engine's scratch fields, in the order the passes write them.
@@ -148,7 +147,8 @@ def _random_state(p, rng):
     BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0"],
     BASE + ["rules.preset=wide_saltation"],
     HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02", "material.saltation_cm=0.6"],   # flying layers pass vmax
-    BASE + TWO_SIZES + ["boundary.kind=bci", "boundary.radius_cm=1"],
+    BASE + TWO_SIZES + ["boundary.kind=bci", "boundary.radius_cm=1", "grains.sieve_cm=0",   # always sorted
+                        "grains.coarse_share=0.7"],
 ], ids=["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw", "no_river_terms", "wide_saltation",
         "hele_shaw_two_sizes", "bci_two_sizes"])
 def test_reference_matches_engine_from_a_random_state(sets):

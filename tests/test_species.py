@@ -60,3 +60,46 @@ def test_a_coarse_share_of_zero_gives_the_single_size_bits():
         for key in species.FIELDS:
             assert not b[key].any(), key
     assert single.counters() == two.counters() and single.counters()[1] > 0
+
+
+def test_a_two_size_run_writes_the_species_fields_and_the_segregation_profile(tmp_path):
+    from ca_river.model.scene import load_scene
+    from ca_river.running.io import read_npz
+    from ca_river.running.rundir import RunDir
+    from ca_river.running.runner import run_scene
+
+    scene, _ = load_scene("hele_shaw", HELE_SHAW + TWO_SIZES + ["run.duration_s=1.0", "run.snapshot_every_s=0.5"])
+    run_scene(scene, tmp_path, threads=1, progress=False)
+    snap = read_npz(RunDir(tmp_path).snapshots()[-1])
+    for key in ("mobile_coarse_cm", "active_coarse_cm", "sub_coarse_cm", "active_cm"):
+        assert snap[key].shape == snap["static_cm"].shape, key
+    assert (snap["active_coarse_cm"] <= snap["active_cm"] + 1e-6).all() and snap["active_coarse_cm"].sum() > 0
+    header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert {"coarse_surface_share", "coarse_share_near", "coarse_share_far", "coarse_mobile_share"} <= set(header)
+    profile = (tmp_path / "segregation_profile.csv").read_text().splitlines()
+    assert profile[0] == "distance_cm,coarse_surface_share" and len(profile) == 1 + scene_cells(scene)
+
+
+def scene_cells(scene):
+    return round(scene["lattice"]["size_cm"] / scene["lattice"]["dx_cm"])
+
+
+def test_the_cut_keeps_alternating_deposits_and_loses_eroded_ones():
+    from ca_river.observe.segregation import cut_history
+
+    times = np.arange(1.0, 5.0)
+    heights = np.array([[0.25], [0.5], [0.75], [0.625]])   # three layers laid, then half the third eroded
+    shares = np.array([[0.0], [1.0], [0.0], [0.5]])
+    share_cut, time_cut = cut_history(times, heights, shares, 0.125)
+    assert np.array_equal(share_cut[0], [0.0, 0.0, 1.0, 1.0, 0.0, np.nan, np.nan], equal_nan=True)
+    assert np.array_equal(time_cut[0], [1.0, 1.0, 2.0, 2.0, 3.0, np.nan, np.nan], equal_nan=True)
+
+
+def test_roughness_is_zero_on_a_plane_and_the_rms_of_a_sawtooth():
+    from ca_river.experiments.segregation import roughness_mm
+
+    x = np.arange(60) * 0.1
+    assert np.nanmax(roughness_mm(5.0 - 0.7 * x, 0.1)) < 1e-9
+    bumpy = 5.0 - 0.7 * x + np.where(np.arange(60) % 2 == 0, 0.01, -0.01)   # +-0.1 mm about the plane
+    rough = roughness_mm(bumpy, 0.1)
+    assert np.nanmin(rough) > 0.09 and np.nanmax(rough) < 0.11

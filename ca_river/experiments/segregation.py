@@ -38,17 +38,19 @@ from ca_river.running.io import read_npz, write_csv
 from ca_river.running.rundir import RunDir
 from ca_river.running.runner import run_scene
 
-COLUMNS = ["case", "coarse_share", "x_ci_cm", "t_ci_s", "stall_share_before", "stall_share_after", "final_length_cm",
+COLUMNS = ["case", "coarse_share", "seed", "x_ci_cm", "t_ci_s", "stall_share_before", "stall_share_after", "final_length_cm",
            "share_top", "share_foot", "diameter_ratio_foot_top", "rough_top_mm", "rough_foot_mm",
            "strat_std_before", "strat_std_after", "wall_s", "run_dir"]
 #: The roughness window (the paper's Fig. 11: 12 mm running windows).
 WINDOW_CM = 1.2
-#: The cut's vertical resolution (cm): a tenth of a coarse grain at the defaults.
+#: The cut's vertical resolution (cm): a quarter of a coarse grain at the defaults.
 CUT_DZ_CM = 0.01
+#: Layers thinner than this count as stratification (the running mean they are measured about, cm).
+LAYER_CM = 0.3
 
 
 def run_segregation(out: Path, *, shares=(0.15, 0.3), duration_s: float = 150.0, flux: float = 0.125,
-                    size_cm: float = 12.0, seed: int = 1, threads: int = 1, progress: bool = True) -> list[dict]:
+                    size_cm: float = 12.0, seeds=(1,), threads: int = 1, sets=(), progress: bool = True) -> list[dict]:
     """Grow one single-size heap and one two-size heap per coarse share; write the table and figure.
 
     Parameters
@@ -57,28 +59,33 @@ def run_segregation(out: Path, *, shares=(0.15, 0.3), duration_s: float = 150.0,
         Output folder; each heap's run folder is ``out/<case>``.
     shares : sequence of float
         Coarse shares of the poured sand (``grains.coarse_share``), one two-size heap each.
-    duration_s, flux, size_cm, seed : float, float, float, int
-        Simulated time (s), volume flux F (cm^3/s), the cell's length (cm) and the seed.
+    duration_s, flux, size_cm : float
+        Simulated time (s), volume flux F (cm^3/s) and the cell's length (cm).
+    seeds : sequence of int
+        One heap per case and seed (each heap's folder ``out/<case>_s<seed>``).
     threads : int
         CPU threads of each run.
+    sets : sequence of str
+        Further ``KEY=VALUE`` overrides of every heap (e.g. other stopping-angle shifts).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cases = [("single", None)] + [(f"coarse_{s:g}", float(s)) for s in shares]
     rows, cuts = [], {}
-    for name, share in cases:
+    for (case, share), seed in ((c, s) for c in cases for s in seeds):
+        name = f"{case}_s{seed}"
         sets = [f"run.duration_s={duration_s}", f"source.flux_cm3_s={flux}", f"lattice.size_cm={size_cm}",
-                f"run.seed={seed}", "run.snapshot_every_s=0.5", "run.checkpoint_every_s=1e6"]
+                f"run.seed={seed}", "run.snapshot_every_s=0.5", "run.checkpoint_every_s=1e6", *sets]
         if share is not None:
             sets += ["grains.two_sizes=true", f"grains.coarse_share={share}"]
         scene, _ = load_scene("hele_shaw", sets)
         t0 = time.perf_counter()
         summary = run_scene(scene, out / name, threads=threads, force=True, progress=progress)
         row, cut = measure_heap(out / name, scene, summary)
-        row.update(case=name, coarse_share=0.0 if share is None else share, wall_s=time.perf_counter() - t0,
-                   run_dir=str(out / name))
+        row.update(case=case, seed=seed, coarse_share=0.0 if share is None else share,
+                   wall_s=time.perf_counter() - t0, run_dir=str(out / name))
         rows.append(row)
-        cuts[name] = cut
+        cuts[case] = cuts.get(case) or cut      # the first seed's cut of each case
     write_csv(out / "segregation.csv", COLUMNS, [{k: _cell(r.get(k)) for k in COLUMNS} for r in rows])
     plot_segregation(out / "segregation.png", rows, cuts)
     return rows
@@ -168,18 +175,24 @@ def front_plate_cut(snaps: list[dict]) -> dict:
 
 
 def stratification(cut: dict, t_ci, x: np.ndarray, length: float) -> dict:
-    """The std of the coarse share down each column of the cut (mean over the columns of the heap's
-    middle, 20 % to 80 % of its length), for material laid before and after t_ci."""
+    """The layering of the cut: the rms, down each column, of the coarse share about its running mean
+    over :data:`LAYER_CM` (so the slow rise of the share towards the old foot does not count, only
+    layers thinner than that), averaged over the columns of the heap's slope (10 % to 90 % of its
+    length), for the material laid before and after t_ci."""
     t_split = float(t_ci) if t_ci is not None and math.isfinite(float(t_ci)) else math.inf
-    cols = (x > 0.2 * length) & (x < 0.8 * length)
+    n_avg = max(3, int(round(LAYER_CM / cut["dz_cm"])))
+    cols = (x > 0.1 * length) & (x < 0.9 * length)
     out = {}
     for label, laid in (("before", lambda t: t < t_split), ("after", lambda t: t >= t_split)):
-        stds = []
+        rms = []
         for i in np.flatnonzero(cols):
-            sel = np.isfinite(cut["share"][i]) & laid(cut["time"][i])
-            if sel.sum() >= 10:   # at least 1 mm of deposit in the column
-                stds.append(float(np.std(cut["share"][i][sel])))
-        out[f"strat_std_{label}"] = float(np.mean(stds)) if stds else float("nan")
+            share = cut["share"][i]
+            sel = np.isfinite(share) & laid(cut["time"][i])
+            if sel.sum() >= 2 * n_avg:   # at least two windows of deposit in the column
+                seq = share[sel]
+                trend = np.convolve(seq, np.ones(n_avg) / n_avg, mode="valid")
+                rms.append(float(np.sqrt(np.mean((seq[n_avg // 2:n_avg // 2 + trend.size] - trend) ** 2))))
+        out[f"strat_std_{label}"] = float(np.mean(rms)) if rms else float("nan")
     return out
 
 
@@ -192,23 +205,26 @@ def plot_segregation(path: Path, rows: list[dict], cuts: dict) -> None:
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5))
     ax = axes[0, 0]
-    pts = [(r["coarse_share"], r["x_ci_cm"]) for r in rows if r.get("x_ci_cm") is not None]
-    if pts:
-        ax.plot(*np.array(pts).T, "o-")
+    pts = np.array([(r["coarse_share"], r["x_ci_cm"]) for r in rows
+                    if r.get("x_ci_cm") is not None and math.isfinite(r["x_ci_cm"])]).reshape(-1, 2)
+    if len(pts):
+        ax.plot(*pts.T, "o", alpha=0.5, label="one heap")
+        levels = sorted(set(pts[:, 0]))
+        ax.plot(levels, [pts[pts[:, 0] == v, 1].mean() for v in levels], "-", label="seed mean")
     ax.axhline(7.0, color="k", ls=":", label="paper x_ci (w = 4 mm)")
     ax.set(xlabel="coarse share of the poured sand", ylabel="x_ci (cm)", title="transition against coarse share")
     ax.legend(fontsize=7)
     ax = axes[0, 1]
     for r in rows:
         if "share_profile" in r:
-            ax.plot(*r["share_profile"], label=r["case"])
+            ax.plot(*r["share_profile"], label=f"{r['case']}, seed {r['seed']}", lw=1)
             ax.axhline(r["coarse_share"], color=ax.lines[-1].get_color(), ls=":", lw=0.8)
     ax.set(xlabel="distance from the side wall (cm)", ylabel="coarse share of the static surface",
            title="segregation (mean over the last third)")
     ax.legend(fontsize=7)
     ax = axes[1, 0]
     for r in rows:
-        ax.plot(*r["rough_profile"], label=r["case"], lw=1)
+        ax.plot(*r["rough_profile"], label=f"{r['case']}, seed {r['seed']}", lw=1)
     ax.plot([0.6, 6.6], [0.1, 0.3], "k--", lw=2, alpha=0.5, label="paper: 0.1 mm top, 0.3 mm foot")
     ax.set(xlabel="distance from the top (cm)", ylabel="rms elevation over 12 mm (mm)",
            title="roughness ramp (lattice surface, final heap)")
@@ -221,7 +237,7 @@ def plot_segregation(path: Path, rows: list[dict], cuts: dict) -> None:
 
 def _plot_cut(ax, rows: list[dict], cuts: dict) -> None:
     """The cut of the heap with the largest coarse share, coloured by the deposit's coarse share."""
-    two = [r for r in rows if cuts.get(r["case"]) is not None]
+    two = [r for r in rows if cuts.get(r["case"]) is not None and r["seed"] == rows[0]["seed"]]
     if not two:
         ax.set_axis_off()
         return

@@ -68,6 +68,8 @@ def likely_keys(scene: dict, p, invariant: str) -> str:
                     f"material.stop_speed_cm_s = {mat['stop_speed_cm_s']:g}")
         return (f"numerics.courant = {num['courant']:g}, material.runout_cm = {mat['runout_cm']:g} (vmax "
                 f"{p.vmax_cm_s:.3g} cm/s, dt {p.dt_s * 1e3:.3g} ms) or material.stop_speed_cm_s = {mat['stop_speed_cm_s']:g}")
+    if invariant == "species within layer":
+        return "none of the grains.* keys: the species bookkeeping of terms/species.py (a bug, please report it)"
     return (f"material.rest_angle_deg = {mat['rest_angle_deg']:g}, rules.quenched_noise_deg = "
             f"{rules['quenched_noise_deg']:g}, rules.erosion = {rules['erosion']:g} or lattice.dx_cm = {lat['dx_cm']:g}")
 
@@ -119,6 +121,8 @@ def check_state(scene: dict, p, state: dict, time_s: float, counters: tuple[int,
         k = int(np.argmin(a))
         if a.flat[k] < 0:
             fail("no negative layer", f"{label} is {a.flat[k] * p.q_cm:.3g} cm", np.unravel_index(k, a.shape))
+    if "mobile_c" in state:
+        _check_species(p, state, fail)
     vx, vy = np.asarray(state["vel_x"], np.int64), np.asarray(state["vel_y"], np.int64)
     speed2 = np.where(np.asarray(state["mobile"]) > 0, vx * vx + vy * vy, 0)
     k = int(np.argmax(speed2))
@@ -137,6 +141,20 @@ def check_state(scene: dict, p, state: dict, time_s: float, counters: tuple[int,
             fail("static slope", f"a static slope of {got:.1f} deg exceeds the cell's Phi0 = {phi0:.1f} deg by more "
                                  f"than the {SLOPE_TOLERANCE_DEG:g} deg one step of the rules allows",
                  np.unravel_index(k, excess.shape))
+
+
+def _check_species(p, state: dict, fail) -> None:
+    """grains.two_sizes: each coarse count within its layer (0 <= coarse <= the layer's quanta)."""
+    static = np.asarray(state["static"], np.int64)
+    active = np.minimum(static, p.active_quanta)
+    for name, upper, label in (("mobile_c", np.asarray(state["mobile"], np.int64), "the rolling layer"),
+                               ("active_c", active, "the active layer"), ("sub_c", static - active, "the substrate")):
+        a = np.asarray(state[name], np.int64)
+        bad = (a < 0) | (a > upper)
+        if bad.any():
+            k = int(np.argmax(bad))
+            fail("species within layer", f"{label} holds {a.flat[k]} coarse quanta of {upper.flat[k]}",
+                 np.unravel_index(k, a.shape))
 
 
 #: Thresholds of :func:`speed_cap_causes` (measured, docs/model.md 'Stiff and extreme scenes (issue 15)').
