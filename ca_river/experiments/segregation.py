@@ -50,7 +50,7 @@ LAYER_CM = 0.3
 
 
 def run_segregation(out: Path, *, shares=(0.15, 0.3), duration_s: float = 150.0, flux: float = 0.125,
-                    size_cm: float = 12.0, seeds=(1,), threads: int = 1, sets=(), progress: bool = True) -> list[dict]:
+                    size_cm: float = 12.0, seeds=(1,), threads: int = 1, overrides=(), progress: bool = True) -> list[dict]:
     """Grow one single-size heap and one two-size heap per coarse share; write the table and figure.
 
     Parameters
@@ -65,7 +65,7 @@ def run_segregation(out: Path, *, shares=(0.15, 0.3), duration_s: float = 150.0,
         One heap per case and seed (each heap's folder ``out/<case>_s<seed>``).
     threads : int
         CPU threads of each run.
-    sets : sequence of str
+    overrides : sequence of str
         Further ``KEY=VALUE`` overrides of every heap (e.g. other stopping-angle shifts).
     """
     out = Path(out)
@@ -75,7 +75,7 @@ def run_segregation(out: Path, *, shares=(0.15, 0.3), duration_s: float = 150.0,
     for (case, share), seed in ((c, s) for c in cases for s in seeds):
         name = f"{case}_s{seed}"
         sets = [f"run.duration_s={duration_s}", f"source.flux_cm3_s={flux}", f"lattice.size_cm={size_cm}",
-                f"run.seed={seed}", "run.snapshot_every_s=0.5", "run.checkpoint_every_s=1e6", *sets]
+                f"run.seed={seed}", "run.snapshot_every_s=0.5", "run.checkpoint_every_s=1e6", *overrides]
         if share is not None:
             sets += ["grains.two_sizes=true", f"grains.coarse_share={share}"]
         scene, _ = load_scene("hele_shaw", sets)

@@ -7,6 +7,9 @@ State per cell (all integers, see :mod:`ca_river.model.params` for the units):
 - ``mobile``: the rolling layer's thickness (quanta);
 - ``vel_x``, ``vel_y``: the rolling layer's velocity (its directional memory);
 - ``flight`` (only with saltation): steps a landing grain still flies before it can settle.
+- ``mobile_c``, ``active_c``, ``sub_c`` (only with ``grains.two_sizes``): the coarse quanta of
+  the rolling layer, of the static surface's active layer and of the substrate
+  (:mod:`~.terms.species`; booked at the start of pass 2, moved with the shares, gathered).
 
 One step is five passes, each a parallel loop in which a cell writes only itself (gather
 form), so no result depends on the order cells are visited and no atomics touch the
@@ -26,7 +29,7 @@ On a small lattice on the CPU the same step runs up to 64 times per launch in se
 (the same bits, without the per-launch and per-pass synchronisation that bounds small
 lattices). Optional terms exist only when the scene turns them on (``ti.static`` flags):
 a field for flight only with saltation, a field of Phi0 only with quenched noise, a wall
-mask only for a closed cylinder, outflow counting only on an open boundary, the block
+mask only for a closed cylinder, the species fields only with two grain sizes, outflow counting only on an open boundary, the block
 masks only with skipping; a term's arithmetic only when its rule key enables it.
 """
 
