@@ -69,7 +69,7 @@ def test_a_two_size_run_writes_the_species_fields_and_the_segregation_profile(tm
     from ca_river.running.runner import run_scene
 
     scene, _ = load_scene("hele_shaw", HELE_SHAW + TWO_SIZES + ["run.duration_s=1.0", "run.snapshot_every_s=0.5"])
-    run_scene(scene, tmp_path, threads=1, progress=False)
+    run_scene(scene, tmp_path, progress=False)   # the session's Taichi settings (no restart)
     snap = read_npz(RunDir(tmp_path).snapshots()[-1])
     for key in ("mobile_coarse_cm", "active_coarse_cm", "sub_coarse_cm", "active_cm"):
         assert snap[key].shape == snap["static_cm"].shape, key
@@ -103,3 +103,23 @@ def test_roughness_is_zero_on_a_plane_and_the_rms_of_a_sawtooth():
     bumpy = 5.0 - 0.7 * x + np.where(np.arange(60) % 2 == 0, 0.01, -0.01)   # +-0.1 mm about the plane
     rough = roughness_mm(bumpy, 0.1)
     assert np.nanmin(rough) > 0.09 and np.nanmax(rough) < 0.11
+
+
+def test_a_resumed_two_size_run_keeps_the_coarse_balance(tmp_path):
+    from ca_river.model.scene import load_scene
+    from ca_river.running.rundir import RunDir
+    from ca_river.running.runner import _Run, run_scene
+
+    scene, _ = load_scene("hele_shaw", HELE_SHAW + TWO_SIZES + ["run.duration_s=2.0", "run.snapshot_every_s=1.0"])
+    whole = run_scene(scene, tmp_path / "whole", progress=False)
+    part = _Run(scene, tmp_path / "part", "cpu", None, False, False)
+    part.record()
+    part.engine.advance(450)            # a whole number of samples, then a checkpoint as an interrupted run leaves
+    part.step = part.engine.step_count
+    part.record()
+    part.checkpoint()
+    resumed = _Run(scene, tmp_path / "part", "cpu", None, False, False)
+    resumed.restore(RunDir(tmp_path / "part").checkpoint())
+    done = resumed.execute()
+    assert done["mass"]["quanta"] == whole["mass"]["quanta"]
+    assert done["mass"]["quanta"]["coarse_residual"] == 0 and done["mass"]["quanta"]["coarse_injected"] > 0

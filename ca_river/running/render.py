@@ -34,6 +34,17 @@ def hillshade(height: np.ndarray, dx_cm: float, azimuth_deg: float = 315.0, alti
 DPI = 150
 
 
+def _species_surface(ax, snapshot: dict, x: np.ndarray, surface_cm: np.ndarray) -> None:
+    """With two grain sizes: the static surface against the front plate coloured by its coarse share."""
+    if "active_coarse_cm" not in snapshot:
+        return
+    active = snapshot["active_cm"][:, 0].astype(float)
+    on = active > 0
+    share = snapshot["active_coarse_cm"][:, 0][on] / active[on]
+    points = ax.scatter(x[on], surface_cm[on], c=share, cmap="copper_r", vmin=0.0, vmax=1.0, s=3, lw=0, zorder=3)
+    ax.figure.colorbar(points, ax=ax, fraction=0.03, pad=0.01, label="surface coarse share")
+
+
 def render_frame(snapshot: dict, path: Path, height_max_cm: float | None = None,
                  mobile_max_cm: float | None = None) -> None:
     """Draw one snapshot (``static_cm``, ``mobile_cm``, ``time_s``, ``dx_cm``) to a PNG.
@@ -62,6 +73,7 @@ def render_frame(snapshot: dict, path: Path, height_max_cm: float | None = None,
         x = (np.arange(n_i) + 0.5) * dx
         ax.fill_between(x, 0, static[:, 0], color="tan", lw=0, step="mid")
         ax.fill_between(x, static[:, 0], static[:, 0] + mobile[:, 0], color="orangered", lw=0, step="mid")
+        _species_surface(ax, snapshot, x, static[:, 0])
         ax.set_xlim(0, n_i * dx)
         ax.set_ylim(0, top_h)
         ax.set_aspect("equal")

@@ -268,6 +268,8 @@ class _Run:
         table = np.array([[row[c] for c in self.columns] for row in self.rows], dtype=np.float64)
         self.write_timeseries()
         remembered = {k: v for obs in self.observers for k, v in obs.checkpoint().items()}
+        if self.engine.use_species:   # grains.two_sizes: the coarse counters, so a resumed run balances too
+            remembered.update(zip(("coarse_injected", "coarse_outflow"), map(np.int64, self.engine.coarse_counters())))
         write_npz(self.folder.checkpoint_path, step=np.int64(self.step), injected=np.int64(injected),
                   outflow=np.int64(outflow), speed_cap_hits=np.int64(self.engine.speed_cap_hits()),
                   rows=table.reshape(-1, len(self.columns)), scene_toml=np.array(self.scene_text),
@@ -281,6 +283,8 @@ class _Run:
         self.engine.load_state({k[6:]: v for k, v in ckpt.items() if k.startswith("state_")})
         self.engine.set_counters(int(ckpt["injected"]), int(ckpt["outflow"]))
         self.engine.set_speed_cap_hits(int(ckpt.get("speed_cap_hits", 0)))
+        if self.engine.use_species:
+            self.engine.set_coarse_counters(int(ckpt.get("coarse_injected", 0)), int(ckpt.get("coarse_outflow", 0)))
         self.step = int(ckpt["step"])
         self.engine.step_count = self.step
         self.rows = [dict(zip(self.columns, map(float, r))) for r in ckpt["rows"]]
