@@ -46,3 +46,24 @@ def test_a_scene_with_other_compiled_constants_gets_another_core():
     b = build(SMALL + ["material.stop_angle_deg=31"])
     assert compile_key(b.p) != key and b._core is not core
     assert any(c is core for c in POOL._idle.values()), "the freed core waits in the pool"
+
+
+def test_no_kernel_code_reads_what_the_compile_key_leaves_out():
+    # a pooled core serves every scene of its compile key, so Taichi code must read the seed
+    # and the mirror from their fields and never compile in a value the key leaves out
+    import ast
+    import inspect
+
+    from ca_river.model import engine, terms
+    from ca_river.model.engine import _HOST_ONLY
+
+    modules = [engine] + [__import__(f"ca_river.model.terms.{t}", fromlist=["x"]) for t in
+                          ("blocks", "boundaries", "intmath", *(term.name for term in terms.TERMS))]
+    banned = {"seed_key", *_HOST_ONLY}
+    offenders = []
+    for module in modules:
+        for node in ast.walk(ast.parse(inspect.getsource(module))):
+            if isinstance(node, ast.FunctionDef) and any("ti." in ast.unparse(d) for d in node.decorator_list):
+                names = {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
+                offenders += [f"{module.__name__}.{node.name} reads .{name}" for name in sorted(names & banned)]
+    assert not offenders, offenders

@@ -19,6 +19,9 @@ HELE_SHAW = ["boundary.kind=hele_shaw", "lattice.size_cm=3", "boundary.gap_cm=0.
              "material.saltation_cm=0",   # as the built-in scene: the grains land on the heap's top
              "observe.river=false"]
 
+#: grains.two_sizes (issue 18), with a coarse share that leaves both species plenty to move.
+TWO_SIZES = ["grains.two_sizes=true", "grains.coarse_share=0.4"]
+
 #: The scenes both tests step, each compiled once: an engine freed by one test leaves its
 #: compiled core to the next engine of the same scene (ca_river.model.pool).
 SCENES = {
@@ -36,11 +39,16 @@ SCENES = {
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
     # random states only: flying layers pass vmax (on a grown heap no grain is in flight at step 400)
     "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],
+    "hele_shaw_two_sizes": HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02"],
+    # random states only: walls, saltation, a layer always sorted
+    "bci_two_sizes_sorted": BASE + TWO_SIZES + ["boundary.kind=bci", "boundary.radius_cm=1",
+                                                "grains.sieve_cm=0", "grains.coarse_share=0.7"],
 }
-GROWN_PILE_SCENES = [name for name in SCENES if name != "hele_shaw_wall_friction_saltation"]
+GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_friction_saltation",
+                                                              "bci_two_sizes_sorted")]
 #: The scenes stepped from random states too.
 RANDOM_STATE_SCENES = ["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
-                       "no_river_terms", "preset_wide_saltation"]
+                       "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes", "bci_two_sizes_sorted"]
 
 #: The engine's scratch fields, in the order the passes write them.
 _PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),
@@ -54,6 +62,8 @@ def _attach(eng):
     ref.set_counters(*eng.counters())
     ref.set_speed_cap_hits(eng.speed_cap_hits())
     ref.step_count = eng.step_count
+    if eng.use_species:
+        ref.set_coarse_counters(*eng.coarse_counters())
     return ref
 
 
@@ -76,6 +86,8 @@ def _step_both_and_compare(eng, ref, steps):
         bad = [k for k in a if a[k].dtype != b[k].dtype or not np.array_equal(a[k], b[k])]
         assert not bad, f"step {eng.step_count - 1} (+{n}): {bad} differ; first in {_first_difference(eng, ref)}"
         assert eng.counters() == ref.counters(), f"step {eng.step_count - 1}: counters differ"
+        if eng.use_species:
+            assert eng.coarse_counters() == ref.coarse_counters(), f"step {eng.step_count - 1}: coarse counters differ"
         assert eng.speed_cap_hits() == ref.speed_cap_hits(), f"step {eng.step_count - 1}: speed-cap hits differ"
         assert eng.step_count == ref.step_count
         fell |= bool((ref.static < before).any())
@@ -126,6 +138,11 @@ def _random_state(p, rng):
              "vel_y": np.rint(speed * np.sin(angle)).astype(np.int64)}
     if p.saltation:
         state["flight"] = np.where(rng.random(shape) < 0.3, rng.integers(1, p.flight_steps + 1, shape), 0)
+    if p.two_sizes:   # any coarse content the bounds allow (0 <= coarse <= layer, active layer, substrate)
+        active = np.minimum(static, p.active_quanta)
+        state["mobile_c"] = rng.integers(0, mobile + 1)
+        state["active_c"] = rng.integers(0, active + 1)
+        state["sub_c"] = rng.integers(0, static - active + 1)
     if p.wall is not None:
         for key in state:
             state[key] = np.where(p.wall != 0, 0, state[key])
