@@ -716,6 +716,13 @@ class Engine:
     params : Params
         The scene's integer constants (:func:`ca_river.model.params.make_params`).
 
+    Notes
+    -----
+    The fields and kernels live in an :class:`EngineCore` taken from the process's pool
+    (:mod:`ca_river.model.pool`): a freed engine's core serves the next engine of the same
+    :func:`compile_key` without compiling. A field taken from an engine (``eng.static``) is
+    that engine's only while it lives; copy it out (``to_numpy``) to keep it.
+
     Examples
     --------
     >>> from ca_river.model.scene import resolve_scene
