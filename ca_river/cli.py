@@ -28,11 +28,12 @@ def _scene_list() -> str:
 
 #: Each experiment's one-line summary, running time, example and options (``experiment NAME --help``).
 EXPERIMENT_HELP = {
-    "stability": ("The stability table: extreme and stiff scenes, each run briefly or refused; mass balance, "
-                  "finite fields and static slopes per case (stability.csv).",
-                  "Running time: a few minutes on 2 cores (short runs of every case); --fast leaves out the "
-                  "slowest cases.",
-                  "ca-river experiment stability --fast", ("fast",)),
+    "stability": ("The stability table: the model, its ablations, every boundary and each numeric key at the "
+                  "ends of its range (alone and in pairs), each run briefly or refused; a column per invariant "
+                  "and the pile's flank and outflow checks per case (stability.csv).",
+                  "Running time: about 30 minutes on 2 busy cores (86 cases, mostly kernel compilation); --fast "
+                  "leaves out the 8192^2 lattice.",
+                  "ca-river experiment stability --fast", ("fast", "threads")),
     "kinematics": ("The revolving river against the paper's laws: piles at several fluxes and seeds (and one "
                    "cylinder); direction, turns after onset, omega against r and t, the mass-balance ratio, "
                    "slopes and theta_c (kinematics.csv and figures).",
@@ -398,10 +399,10 @@ def _stability(args) -> int:
 
     out = _experiment_out(args)
     check_out_dir(out, force=True)
-    rows = run_stability(out, include_slow=not args.fast)
-    bad = [r["case"] for r in rows if r["outcome"] == "ok" and not (
-        r["finite"] and r["mass_residual_cm3"] == 0 and r["above_rest_cells"] == 0)]
-    print(f"{out / 'stability.csv'}: {len(rows)} cases, {len(bad)} failing" + (f": {', '.join(bad)}" if bad else ""))
+    _check_threads(args)
+    rows = run_stability(out, include_slow=not args.fast, threads=args.threads or 1)
+    bad = [r["case"] for r in rows if r["outcome"] not in ("ok", "refused")]
+    print(f"{out / 'stability.csv'}: {len(rows)} cases, {len(bad)} wrong" + (f": {', '.join(bad)}" if bad else ""))
     return 1 if bad else 0
 
 

@@ -66,7 +66,7 @@ def test_courant_and_slope_and_finite_violations():
 def test_small_runout_keeps_layers_non_negative(monkeypatch):
     """The negative rolling layer (runout 0.001: stop speed > vmax) is gone, in engine and reference alike."""
     monkeypatch.setattr(scene_mod, "_check_resolvable", lambda scene: None)
-    for extra in ([], ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0", "rules.erosion=0"]):
+    for extra in ([], ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0", "rules.erosion_per_s=0"]):
         scene = _scene("material.runout_cm=0.001", "source.flux_cm3_s=2", *extra)
         p = make_params(scene)
         assert p.stop_speed > 4096 > p.vmax          # the floor alone would move 1.9 cells a step

@@ -27,7 +27,7 @@ SCENES = {
     "bci": BASE + ["boundary.kind=bci", "boundary.radius_cm=1"],
     **{f"preset_{name}": BASE + [f"rules.preset={name}"] for name in data.names("rules")},
     "no_river_terms": BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0",
-                              "rules.erosion=0"],
+                              "rules.erosion_per_s=0"],
     "erosion_without_thick": BASE + ["rules.thick_cm=0"],
     "coulomb_no_rest_static": BASE + ["rules.thin_friction=false", "rules.rest_static=false"],
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],

@@ -1,19 +1,39 @@
-"""The fast cases of the stability table: each ends ok (finite, exact mass, no slope above Phi0) or refused."""
+"""The stability table (issue 15): a sample of its cases, each ok (every invariant and physical check holds) or refused.
+
+The whole table (``ca-river experiment stability``, docs/stability.csv) compiles the engine
+once per case, about 25 s each on the shared 2-core machine; this runs one case of each
+kind: the model, an ablation preset, a closed boundary, a Hele-Shaw cell, a stiff corner and
+two refusals.
+"""
 
 import pytest
 
 from ca_river.experiments.stability import CASES, run_case
 
-FAST = [c for c in CASES if "8192" not in c[0] and "10^7" not in c[0]]
+SAMPLE = ["the model (defaults)", "preset no_hysteresis", "boundary box", "boundary hele_shaw",
+          "run-out 0.016 + courant 1", "run-out 0.001 cm (refused: issue 15)", "Phi0 = 85 deg (refused: range)"]
+BY_NAME = {c[0]: c for c in CASES}
 
 
-@pytest.mark.parametrize("name,sets,pour,relax", FAST, ids=[c[0] for c in FAST])
-def test_extreme_case_is_ok_or_refused(name, sets, pour, relax):
-    row = run_case(name, sets, pour, relax)
-    if row["outcome"] == "refused":
+@pytest.mark.parametrize("name", SAMPLE)
+def test_case_is_ok_or_refused(name):
+    row = run_case(*BY_NAME[name])
+    if "refused" in name:
+        assert row["outcome"] == "refused"
         assert row["message"].endswith(".") and "\n" not in row["message"]
-        assert any(word in name for word in ("range", "Phi1 > Phi0", "negative", "too big", "refused"))
-    else:
-        assert row["finite"]
-        assert row["mass_residual_cm3"] == 0
-        assert row["above_rest_cells"] == 0
+        return
+    assert row["outcome"] == "ok", row["message"]
+    assert row["no_negative_layer"] and row["finite"] and row["in_courant"] and row["static_slope_ok"]
+    assert row["outflow_ok"] and row["mass_residual_cm3"] == 0
+    if row["boundary"] != "hele_shaw":
+        assert row["pile"] and row["flank_ok"]
+
+
+def test_wrong_row_names_its_failed_check():
+    """A case whose flank falls outside its band is ``wrong`` and says so (the verdict can fail)."""
+    from ca_river.experiments.stability import _verdict
+
+    row = {"no_negative_layer": True, "finite": True, "in_courant": True, "static_slope_ok": True,
+           "flank_ok": False, "flank_deg": 12.0, "outflow_ok": True, "mass_residual_cm3": 0.0}
+    _verdict(row)
+    assert row["outcome"] == "wrong" and "flank at 12.0 deg" in row["message"]

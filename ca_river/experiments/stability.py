@@ -1,8 +1,29 @@
-"""``ca-river experiment stability``: stiff and extreme cases end ``ok`` or ``refused``, never wrong.
+"""``ca-river experiment stability``: every stiff or extreme scene is right, or refused with one sentence.
 
-Every case either runs, pours, stops pouring, relaxes, and is checked (finite, bounded
-fields, zero mass residual, no static slope above the cell's own Phi0), or is refused by
-the scene loader with one sentence. ``stability.csv`` has one row per case.
+Each case is a short run on a small table (:data:`SMALL`, 3.2 cm at dx 0.1 cm, so 32^2
+cells): the funnel pours for ``pour_s`` seconds, then the pile relaxes for ``relax_s``
+(at most :data:`MAX_STEPS` steps in all). At :data:`SAMPLES` moments the state is checked
+against each invariant of :mod:`ca_river.running.invariants`, and the worst value is kept,
+one column each:
+
+- ``min_layer_cm``: the lowest static or rolling layer (``no_negative_layer``: >= 0);
+- ``finite``: every field and counter is finite;
+- ``max_cells_per_step`` against ``courant_bound_cells`` (``in_courant``): the fastest layer
+  moves no further in a step than vmax allows (the time step is inside its Courant bound);
+- ``max_slope_excess_deg`` (``static_slope_ok``): the steepest static slope minus its cell's
+  Phi0, at most :data:`~ca_river.running.invariants.SLOPE_TOLERANCE_DEG`.
+
+Then two physical checks. Where a pile forms (a footprint of at least
+:data:`MIN_PILE_CELLS` cells' radius), its flank (median over azimuth of the slope between
+0.3 and 0.8 of the footprint radius) must lie in the band from ``min(Phi1, Phi0 - relax)``
+to ``Phi0``, widened by the quenched scatter of Phi0 and by :data:`FLANK_TOL_DEG` (the rules
+stop grains between Phi1 and Phi0 and relax a failing cell to ``relax_deg`` below Phi0).
+Mass leaves only where the boundary is open: on a closed boundary (``bci``, ``box``) the
+outflow is 0, and on every boundary the mass residual is exactly 0.
+
+A case is ``ok`` when all hold, ``wrong`` (the failing checks in ``message``) when one does
+not, ``refused`` when the scene loader refuses it (its sentence in ``message``), ``error``
+when anything else raised. ``stability.csv`` has one row per case.
 """
 
 from __future__ import annotations
@@ -14,35 +35,150 @@ from pathlib import Path
 import numpy as np
 
 from ca_river.errors import SceneError
-from ca_river.running.io import write_csv
-from ca_river.model.params import INV_DIST, SLOPE_ONE, STENCIL, make_params
+from ca_river.model.params import INV_DIST, SLOPE_ONE, STENCIL, VEL_ONE, make_params
 from ca_river.model.scene import load_scene
+from ca_river.observe import river
+from ca_river.observe.observables import footprint_radius_cm, impact_centre
+from ca_river.running.io import write_csv
+from ca_river.running.invariants import COURANT_SLACK, SLOPE_TOLERANCE_DEG, static_slope_excess
 
-COLUMNS = ["case", "outcome", "message", "mass_residual_cm3", "max_static_slope_deg", "rest_angle_deg",
-           "above_rest_cells", "finite", "steps", "wall_s"]
+COLUMNS = ["case", "sets", "outcome", "message", "no_negative_layer", "min_layer_cm", "finite", "in_courant",
+           "max_cells_per_step", "courant_bound_cells", "static_slope_ok", "max_slope_excess_deg",
+           "pile", "flank_deg", "flank_lo_deg", "flank_hi_deg", "flank_ok", "boundary", "outflow_cm3",
+           "outflow_ok", "mass_residual_cm3", "above_rest_cells_at_end", "cap_hits_per_step", "dt_ms", "steps",
+           "sim_s", "wall_s"]
 
-#: (name, --set overrides, pouring steps, relaxing steps). Runs use a small table unless the case is the lattice.
-SMALL = ["lattice.size_cm=2.4"]
-CASES = [
-    ("hysteresis 0.01 deg", SMALL + ["material.stop_angle_deg=36.49"], 1500, 1500),
-    ("no hysteresis (Phi1 = Phi0)", SMALL + ["material.stop_angle_deg=36.5"], 1500, 1500),
-    ("Phi1 = 1 deg (refused: its top speed is below the stop speed)", SMALL + ["material.stop_angle_deg=1"], 1500, 1500),
-    ("Phi0 = 80 deg", SMALL + ["material.rest_angle_deg=80"], 1500, 1500),
-    ("Phi0 = 85 deg (out of range)", SMALL + ["material.rest_angle_deg=85"], 0, 0),
-    ("Phi1 > Phi0", SMALL + ["material.stop_angle_deg=40"], 0, 0),
-    ("flux 1e-4 cm3/s", SMALL + ["source.flux_cm3_s=1e-4"], 1500, 500),
-    ("flux 10 cm3/s", SMALL + ["source.flux_cm3_s=10"], 600, 3000),
-    ("negative flux", SMALL + ["source.flux_cm3_s=-0.1"], 0, 0),
-    ("saltation 0", SMALL + ["material.saltation_cm=0"], 1500, 1500),
-    ("saltation wider than the table", SMALL + ["material.saltation_cm=30"], 1500, 1500),
-    ("run-out below one cell", SMALL + ["material.runout_cm=0.03"], 1500, 1500),
-    ("run-out of many cells", ["lattice.size_cm=6", "material.runout_cm=2.0"], 1500, 3000),
-    ("lattice 16^2", ["lattice.size_cm=1.6"], 1500, 1500),
-    ("lattice 8192^2", ["lattice.size_cm=819.2"], 3, 0),
-    ("lattice 300000^2 (too big for memory)", ["lattice.size_cm=3000", "lattice.dx_cm=0.01"], 0, 0),
-    ("very fine cell 0.05 mm", ["lattice.dx_cm=0.005", "lattice.size_cm=0.6", "source.flux_cm3_s=0.05",
-                                "material.saltation_cm=0.1", "material.runout_cm=0.04"], 3000, 3000),
-    ("long run, 10^7 steps", ["lattice.size_cm=1.6", "source.flux_cm3_s=0.001"], 10_000_000, 0),
+#: The base of every case unless it sets the lattice itself: a 3.2 cm table (32^2 cells at dx 0.1).
+SMALL = ["lattice.size_cm=3.2"]
+#: Moments at which the invariants are checked, and the most steps a case may take.
+SAMPLES = 8
+MAX_STEPS = 40_000
+#: A pile forms where its footprint's radius spans at least this many cells.
+MIN_PILE_CELLS = 4
+#: Degrees the measured flank may lie outside its band: the slope is read between 0.3 and 0.8
+#: of a footprint 4-16 cells in radius, so over 2-8 cells (one height quantum of a cell in 2
+#: cells is already 0.1 deg; the crater's rim and the square table's corners spread it further).
+FLANK_TOL_DEG = 2.0
+
+
+def _case(name: str, *sets: str, pour: float = 4.0, relax: float = 2.0, base: list[str] | None = None) -> tuple:
+    return (name, (SMALL if base is None else base) + list(sets), pour, relax)
+
+
+def _key_extremes() -> list[tuple]:
+    """Each numeric key at the ends of its accepted range (or at the first value refused)."""
+    fine = ["lattice.size_cm=0.32", "source.flux_cm3_s=0.01", "source.jet_radius_cm=0.01", "material.saltation_cm=0.03"]
+    return [
+        _case("dx 0.005 cm (finest; a 0.32 cm table, scene scaled)", "lattice.dx_cm=0.005", *fine, pour=0.5, relax=0.5,
+              base=[]),
+        _case("dx 0.2 cm (coarsest always accepted)", "lattice.dx_cm=0.2"),
+        _case("dx 5 cm (refused: too coarse)", "lattice.dx_cm=5"),
+        _case("table of one cell (refused: fewer than 8 cells)", "lattice.size_cm=0.1", base=[]),
+        _case("table of 8 cells (smallest accepted)", "lattice.size_cm=0.8", base=[]),
+        _case("table 1e4 cm (refused: memory)", "lattice.size_cm=10000", base=[]),
+        _case("flux 0", "source.flux_cm3_s=0"),
+        _case("flux 1e-4 cm3/s", "source.flux_cm3_s=1e-4"),
+        _case("flux 100 cm3/s", "source.flux_cm3_s=100", pour=0.5),
+        _case("flux 101 cm3/s (refused: range)", "source.flux_cm3_s=101"),
+        _case("drop height 0", "source.drop_height_cm=0"),
+        _case("drop height 100 cm", "source.drop_height_cm=100"),
+        _case("jet radius 0", "source.jet_radius_cm=0"),
+        _case("jet radius 100 cm (wider than the table)", "source.jet_radius_cm=100"),
+        _case("impact point on the table's edge", "source.x_cm=1.6"),
+        _case("impact point off the table (refused)", "source.x_cm=1.7"),
+        _case("pour_s 0", "source.pour_s=0"),
+        _case("Phi0 = 80 deg", "material.rest_angle_deg=80"),
+        _case("Phi0 = 85 deg (refused: range)", "material.rest_angle_deg=85"),
+        _case("Phi0 = Phi1 = 80 deg", "material.rest_angle_deg=80", "material.stop_angle_deg=80"),
+        _case("Phi0 = 3, Phi1 = 2 deg (issue 15)", "material.rest_angle_deg=3", "material.stop_angle_deg=2"),
+        _case("Phi0 = 75, Phi1 = 70 deg (issue 15)", "material.rest_angle_deg=75", "material.stop_angle_deg=70"),
+        _case("Phi1 = 36.49 deg (hysteresis 0.01 deg)", "material.stop_angle_deg=36.49"),
+        _case("Phi1 = 1 deg (refused: top speed below the stop speed)", "material.stop_angle_deg=1"),
+        _case("Phi1 > Phi0 (refused)", "material.stop_angle_deg=40"),
+        _case("run-out 0.001 cm (refused: issue 15)", "material.runout_cm=0.001"),
+        _case("run-out 0.016 cm (shortest accepted)", "material.runout_cm=0.016"),
+        _case("run-out 0.05 cm", "material.runout_cm=0.05"),
+        _case("run-out 0.1 cm (one cell)", "material.runout_cm=0.1"),
+        _case("run-out 100 cm", "material.runout_cm=100"),
+        _case("saltation 0", "material.saltation_cm=0"),
+        _case("saltation 1e4 cm", "material.saltation_cm=1e4"),
+        _case("restitution 0", "material.restitution=0"),
+        _case("restitution 1", "material.restitution=1"),
+        _case("h_stop 0", "material.h_stop_cm=0"),
+        _case("h_stop 10 cm", "material.h_stop_cm=10"),
+        _case("stop speed 0", "material.stop_speed_cm_s=0"),
+        _case("stop speed 1e3 cm/s (refused)", "material.stop_speed_cm_s=1000"),
+        _case("flow exponent 1", "rules.flow_exponent=1"),
+        _case("erosion 0", "rules.erosion_per_s=0"),
+        _case("erosion 1e4 /s (one per step)", "rules.erosion_per_s=1e4"),
+        _case("thick_cm 0", "rules.thick_cm=0"),
+        _case("thick_cm 10", "rules.thick_cm=10"),
+        _case("inertia 0", "rules.inertia=0"),
+        _case("inertia 100", "rules.inertia=100"),
+        _case("quenched noise 0", "rules.quenched_noise_deg=0"),
+        _case("quenched noise 5 deg", "rules.quenched_noise_deg=5"),
+        _case("relax 0", "rules.relax_deg=0"),
+        _case("relax 10 deg", "rules.relax_deg=10"),
+        _case("courant 0.05", "numerics.courant=0.05", pour=1.5, relax=0.5),
+        _case("courant 1", "numerics.courant=1"),
+        _case("quanta per cell 8", "numerics.quanta_per_cell=8"),
+        _case("quanta per cell 65536", "numerics.quanta_per_cell=65536"),
+    ]
+
+
+def _switches_and_boundaries() -> list[tuple]:
+    """The model, each ablation preset in rules/, each rule switch off, every boundary."""
+    hs = ["boundary.kind=hele_shaw", "lattice.size_cm=4", "source.flux_cm3_s=0.125", "material.saltation_cm=0"]
+    return [
+        _case("the model (defaults)"),
+        _case("preset no_hysteresis", "rules.preset=no_hysteresis"),
+        _case("preset no_memory", "rules.preset=no_memory"),
+        _case("preset round_cone", "rules.preset=round_cone"),
+        _case("preset wide_saltation", "rules.preset=wide_saltation"),
+        _case("random rounding off", "rules.random=false"),
+        _case("thin layer off", "rules.thin_layer=false"),
+        _case("thin friction off", "rules.thin_friction=false"),
+        _case("rest_static off", "rules.rest_static=false"),
+        _case("vector gravity off", "rules.vector_gravity=false"),
+        _case("mirrored", "run.mirror=true"),
+        _case("boundary bci (cylinder r = 1.6 cm)", "boundary.kind=bci", "boundary.radius_cm=1.6"),
+        _case("boundary bci, r = 0.3 cm", "boundary.kind=bci", "boundary.radius_cm=0.3"),
+        _case("boundary bci, r too big (refused)", "boundary.kind=bci", "boundary.radius_cm=2"),
+        _case("boundary box", "boundary.kind=box"),
+        _case("boundary box, flux 100", "boundary.kind=box", "source.flux_cm3_s=100", pour=0.5),
+        _case("boundary hele_shaw", *hs, base=[]),
+        _case("hele_shaw, gap of one cell, wall friction 10", *hs, "boundary.gap_cm=0.1",
+              "boundary.wall_friction=10", base=[]),
+        _case("hele_shaw, pour at the wall", *hs, "boundary.pour_at_cm=0", base=[]),
+        _case("hele_shaw, gap 0.15 cm (refused: not whole cells)", *hs, "boundary.gap_cm=0.15", base=[]),
+    ]
+
+
+def _pairs() -> list[tuple]:
+    """Extremes of two keys at once (the stiff corners)."""
+    return [
+        _case("run-out 0.016 + courant 1", "material.runout_cm=0.016", "numerics.courant=1"),
+        _case("run-out 100 + courant 0.05", "material.runout_cm=100", "numerics.courant=0.05", pour=0.5, relax=0.25),
+        _case("flux 100 + jet radius 0", "source.flux_cm3_s=100", "source.jet_radius_cm=0", pour=0.5),
+        _case("flux 100 + dx 0.2", "source.flux_cm3_s=100", "lattice.dx_cm=0.2", pour=0.5),
+        _case("flux 40, 12 cm table (issue 15), 3 s", "source.flux_cm3_s=40", pour=3.0, relax=1.0, base=[]),
+        _case("erosion 1e4 /s + relax 10 + noise 5", "rules.erosion_per_s=1e4", "rules.relax_deg=10", "rules.quenched_noise_deg=5"),
+        _case("drop height 0 + restitution 0", "source.drop_height_cm=0", "material.restitution=0"),
+        _case("drop height 100 + restitution 1", "source.drop_height_cm=100", "material.restitution=1"),
+        _case("thick_cm 10 + h_stop 10", "rules.thick_cm=10", "material.h_stop_cm=10"),
+        _case("quanta 8 + courant 1", "numerics.quanta_per_cell=8", "numerics.courant=1"),
+        _case("inertia 100 + flow exponent 1", "rules.inertia=100", "rules.flow_exponent=1"),
+        _case("Phi0 = 80 + run-out 100", "material.rest_angle_deg=80", "material.runout_cm=100", pour=1.0, relax=0.5),
+        _case("Phi0 = 3, Phi1 = 2 + dx 0.2", "material.rest_angle_deg=3", "material.stop_angle_deg=2", "lattice.dx_cm=0.2"),
+        _case("stop speed 0 + h_stop 0", "material.stop_speed_cm_s=0", "material.h_stop_cm=0"),
+    ]
+
+
+#: Every case: (name, --set overrides, pouring seconds, relaxing seconds).
+CASES = _switches_and_boundaries() + _key_extremes() + _pairs()
+#: The slow cases of the first table, run only with ``include_slow``.
+SLOW_CASES = [
+    ("lattice 8192^2", ["lattice.size_cm=819.2"], 0.01, 0.0),
 ]
 
 
@@ -63,42 +199,103 @@ def max_static_slope(engine) -> tuple[float, int]:
     return math.degrees(math.atan(tan)), int((steepest > rest).sum())
 
 
-def run_case(name: str, sets: list[str], pour_steps: int, relax_steps: int) -> dict:
+def _worst_invariants(eng, scene, row: dict) -> None:
+    """Fold the current state's invariant measures into ``row`` (worst value so far)."""
+    p, st = eng.p, eng.state()
+    counters = [*eng.counters(), eng.speed_cap_hits()]
+    finite = all(np.isfinite(np.asarray(v, float)).all() for v in st.values()) and all(
+        math.isfinite(float(c)) for c in counters)
+    low = min(int(st["static"].min()), int(st["mobile"].min())) * p.q_cm
+    vx, vy = st["vel_x"].astype(np.int64), st["vel_y"].astype(np.int64)
+    speed = math.sqrt(float(np.where(st["mobile"] > 0, vx * vx + vy * vy, 0).max())) / VEL_ONE
+    excess, steepest, rest = static_slope_excess(p, st["static"])
+    unit = SLOPE_ONE * (p.dx_cm / p.q_cm)
+    k = int(np.argmax(excess))
+    excess_deg = math.degrees(math.atan(steepest.flat[k] / unit) - math.atan(rest.flat[k] / unit))
+    row["finite"] = row.get("finite", True) and finite
+    row["min_layer_cm"] = min(row.get("min_layer_cm", math.inf), low)
+    row["max_cells_per_step"] = max(row.get("max_cells_per_step", 0.0), speed)
+    row["max_slope_excess_deg"] = max(row.get("max_slope_excess_deg", -math.inf), excess_deg)
+
+
+def _flank(eng, scene, row: dict) -> None:
+    """The pile's flank and its band (``pile`` False where no pile formed or the scene is a Hele-Shaw cell)."""
+    p, mat, rules = eng.p, scene["material"], scene["rules"]
+    static = eng.state()["static"].astype(float) * p.q_cm
+    R = footprint_radius_cm(static, p.dx_cm)
+    row["pile"] = bool(p.boundary != "hele_shaw" and R >= MIN_PILE_CELLS * p.dx_cm)
+    row["flank_lo_deg"] = min(mat["stop_angle_deg"], mat["rest_angle_deg"] - rules["relax_deg"]) \
+        - rules["quenched_noise_deg"] - FLANK_TOL_DEG
+    row["flank_hi_deg"] = mat["rest_angle_deg"] + rules["quenched_noise_deg"] + FLANK_TOL_DEG
+    if row["pile"]:
+        centre = impact_centre(scene, static.shape, p.dx_cm)
+        row["flank_deg"] = float(np.nanmedian(river.slope_by_azimuth(static, p.dx_cm, centre, 0.3 * R, 0.8 * R)))
+        row["flank_ok"] = bool(row["flank_lo_deg"] <= row["flank_deg"] <= row["flank_hi_deg"])
+
+
+def _verdict(row: dict) -> None:
+    """``outcome`` ok or wrong, and the failing checks in ``message``."""
+    checks = {"a negative layer": row["no_negative_layer"], "a field not finite": row["finite"],
+              "a layer faster than the Courant bound": row["in_courant"],
+              "a static slope above Phi0 + tolerance": row["static_slope_ok"],
+              f"the flank at {row.get('flank_deg', 0):.1f} deg outside its band": row.get("flank_ok", True),
+              "outflow through a closed boundary": row["outflow_ok"],
+              "a mass residual": row["mass_residual_cm3"] == 0}
+    bad = [what for what, ok in checks.items() if not ok]
+    row.update(outcome="wrong" if bad else "ok", message=("; ".join(bad) + ".") if bad else "")
+
+
+def run_case(name: str, sets: list[str], pour_s: float, relax_s: float, threads: int | None = 1) -> dict:
+    """One case: refused, or run (pour, then relax) on ``threads`` CPU threads with its invariants and
+    physical checks."""
     from ca_river.model.engine import Engine, init_taichi
 
-    row = {"case": name, "steps": 0}
+    row = {"case": name, "sets": " ".join(sets), "steps": 0}
     t0 = time.perf_counter()
     try:
         scene, _ = load_scene("bcii", sets)
     except SceneError as exc:
         row.update(outcome="refused", message=str(exc), wall_s=time.perf_counter() - t0)
         return row
-    p = make_params(scene)
-    init_taichi("cpu")
-    eng = Engine(p)
-    p.pour_steps = pour_steps          # pour for exactly these steps, then let the pile come to rest
-    eng.advance(pour_steps + relax_steps)
-    bal = eng.mass_balance()
-    st = eng.state()
-    finite = bool(all(np.isfinite(v).all() for v in st.values())) and st["static"].min() >= 0 \
-        and st["mobile"].min() >= 0 and np.hypot(st["vel_x"], st["vel_y"]).max() <= p.vmax * 1.5
-    slope_deg, above = max_static_slope(eng)
-    row.update(outcome="ok", message="", mass_residual_cm3=p.quanta_to_cm3(bal["residual"]),
-               max_static_slope_deg=round(slope_deg, 3), rest_angle_deg=scene["material"]["rest_angle_deg"],
-               above_rest_cells=above, finite=finite, steps=eng.step_count, wall_s=time.perf_counter() - t0)
+    try:
+        p = make_params(scene)
+        init_taichi("cpu", threads)
+        eng = Engine(p)
+        pour = min(math.ceil(pour_s / p.dt_s), MAX_STEPS)
+        total = min(pour + math.ceil(relax_s / p.dt_s), MAX_STEPS + MAX_STEPS // 2)
+        p.pour_steps = pour              # pour for exactly these steps, then let the pile come to rest
+        done = 0
+        for k in range(1, SAMPLES + 1):
+            eng.advance(total * k // SAMPLES - done)
+            done = total * k // SAMPLES
+            _worst_invariants(eng, scene, row)
+        _flank(eng, scene, row)
+        bal = eng.mass_balance()
+        _, above = max_static_slope(eng)
+    except Exception as exc:           # noqa: BLE001 - any other failure is this case's (wrong) answer
+        row.update(outcome="error", message=f"{type(exc).__name__}: {exc}".replace("\n", " "),
+                   wall_s=time.perf_counter() - t0)
+        return row
+    closed = p.boundary in ("bci", "box")
+    row.update(no_negative_layer=row["min_layer_cm"] >= 0, courant_bound_cells=(min(p.vmax, VEL_ONE) + COURANT_SLACK) / VEL_ONE,
+               static_slope_ok=row["max_slope_excess_deg"] <= SLOPE_TOLERANCE_DEG, boundary=p.boundary,
+               outflow_cm3=p.quanta_to_cm3(bal["outflow"]), mass_residual_cm3=p.quanta_to_cm3(bal["residual"]),
+               above_rest_cells_at_end=above, cap_hits_per_step=eng.speed_cap_hits() / max(eng.step_count, 1),
+               dt_ms=p.dt_s * 1e3, steps=eng.step_count, sim_s=eng.step_count * p.dt_s)
+    row["in_courant"] = row["max_cells_per_step"] <= row["courant_bound_cells"]
+    row["outflow_ok"] = not closed or bal["outflow"] == 0
+    row["wall_s"] = time.perf_counter() - t0
+    _verdict(row)
     return row
 
 
-def run_stability(out: Path, include_slow: bool = True, progress=print) -> list[dict]:
-    """Run the table (the 8192^2 lattice and the 10^7-step run only with ``include_slow``)."""
+def run_stability(out: Path, include_slow: bool = True, progress=print, threads: int | None = 1) -> list[dict]:
+    """Run the table into ``out/stability.csv`` (the 8192^2 lattice only with ``include_slow``)."""
     rows = []
-    for name, sets, pour, relax in CASES:
-        if not include_slow and ("8192" in name or "10^7" in name):
-            continue
-        row = run_case(name, sets, pour, relax)
+    for name, sets, pour, relax in CASES + (SLOW_CASES if include_slow else []):
+        row = run_case(name, sets, pour, relax, threads)
         rows.append(row)
-        progress(f"{row['case']:34s} {row['outcome']:8s} residual {row.get('mass_residual_cm3', '-')!s:6s} "
-                 f"max slope {row.get('max_static_slope_deg', '-')!s:>7} deg, above Phi0 {row.get('above_rest_cells', '-')}, "
-                 f"{row['wall_s']:.1f} s {row['message']}")
+        flank = f"flank {row['flank_deg']:.1f} deg" if "flank_deg" in row else "no pile"
+        progress(f"{row['case'][:48]:48s} {row['outcome']:8s} {flank:16s} {row['wall_s']:5.1f} s {row['message']}")
         write_csv(Path(out) / "stability.csv", COLUMNS, rows)
     return rows

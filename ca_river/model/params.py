@@ -94,7 +94,7 @@ class Params:
     skip_frozen: bool
     mirror: bool = False              # the random fields reflected about the midline x = 0 (i -> nx - 1 - i)
     flow_exponent: int = 1
-    erosion_q16: int = 0              # erosion rate per step, fixed point / 65536
+    erosion_q16: int = 0              # erosion per step (rules.erosion_per_s * dt), fixed point / 65536
     thick_quanta: int = 0             # layers thicker than this settle only below Phi1 (and alone erode); 0: off
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
@@ -123,6 +123,21 @@ class Params:
 def tan_slope(angle_deg: float, quanta_per_cell: int) -> int:
     """A tangent in slope fixed point."""
     return round(math.tan(math.radians(angle_deg)) * quanta_per_cell * SLOPE_ONE)
+
+
+def erosion_q16(rate_per_s: float, dt_s: float) -> int:
+    """The erosion rate per step (``rules.erosion_per_s`` times dt, at most 1) in 1/65536.
+
+    A rate per second, not per step: at a fixed rate per step a halved time step (courant
+    0.25, or dx halved at the same courant) doubled the erosion per second (docs/model.md,
+    'Numerics: convergence').
+
+    Examples
+    --------
+    >>> erosion_q16(45.155, 0.5 * 0.1 / 22.5757), erosion_q16(1e4, 0.01)   # the default step; a clipped one
+    (6554, 65536)
+    """
+    return round(min(rate_per_s * dt_s, 1.0) * 65536)
 
 
 def make_params(scene: dict) -> Params:
@@ -169,7 +184,7 @@ def make_params(scene: dict) -> Params:
         inertia_slope=round(rules["inertia"] * tan_slope(phi1, qpc)),
         salt_speed=round(salt_cm_s * vel_per_cm_s), flight_steps=flight,
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
-        thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=round(rules["erosion"] * 65536),
+        thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=erosion_q16(rules["erosion_per_s"], dt),
         thick_quanta=round(rules["thick_cm"] / q_cm),
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],

@@ -69,7 +69,7 @@ def likely_keys(scene: dict, p, invariant: str) -> str:
         return (f"numerics.courant = {num['courant']:g}, material.runout_cm = {mat['runout_cm']:g} (vmax "
                 f"{p.vmax_cm_s:.3g} cm/s, dt {p.dt_s * 1e3:.3g} ms) or material.stop_speed_cm_s = {mat['stop_speed_cm_s']:g}")
     return (f"material.rest_angle_deg = {mat['rest_angle_deg']:g}, rules.quenched_noise_deg = "
-            f"{rules['quenched_noise_deg']:g}, rules.erosion = {rules['erosion']:g} or lattice.dx_cm = {lat['dx_cm']:g}")
+            f"{rules['quenched_noise_deg']:g}, rules.erosion_per_s = {rules['erosion_per_s']:g} or lattice.dx_cm = {lat['dx_cm']:g}")
 
 
 def _where(p, idx: tuple[int, ...]) -> str:

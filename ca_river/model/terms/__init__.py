@@ -8,7 +8,7 @@ Examples
 >>> [t.name for t in TERMS if t.step_pass == 1]
 ['survey', 'failure', 'settling', 'erosion']
 >>> TERMS_BY_NAME["erosion"].keys
-('rules.erosion', 'rules.thick_cm')
+('rules.erosion_per_s', 'rules.thick_cm')
 """
 
 from dataclasses import dataclass
@@ -41,7 +41,7 @@ TERMS: tuple[Term, ...] = (
     Term("failure", 1, ("material.rest_angle_deg", "rules.relax_deg", "rules.quenched_noise_deg")),
     Term("settling", 1, ("material.stop_angle_deg", "material.stop_speed_cm_s", "rules.rest_static",
                          "rules.thin_layer", "material.h_stop_cm", "rules.thick_cm")),
-    Term("erosion", 1, ("rules.erosion", "rules.thick_cm")),
+    Term("erosion", 1, ("rules.erosion_per_s", "rules.thick_cm")),
     Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent")),
     Term("gravity", 2, ("rules.vector_gravity",)),
     Term("friction", 2, ("rules.thin_friction", "material.h_stop_cm", "boundary.wall_friction",

@@ -4,12 +4,13 @@ A rolling layer of m quanta, faster than ``material.stop_speed_cm_s``, on a bed 
 b > tan Phi1 (and, with ``rules.thick_cm``, thicker than it: thin flows deposit, only
 thick ones dig) lifts per step
 
-    e = min(erosion * m (b - tan Phi1) / tan Phi1, room, h)
+    e = min(E dt m (b - tan Phi1) / tan Phi1, room, h)
 
-quanta of its bed (``rules.erosion``, per step; ``room`` from the survey: never below the
+quanta of its bed (E = ``rules.erosion_per_s``, a rate per second, so the erosion per
+second does not depend on the time step; E dt at most 1; ``room`` from the survey: never below the
 Phi1 drop to the steepest neighbour), so a river digs its bed towards Phi1 (Bouchaud,
 Cates, Ravi Prakash, Edwards 1994). The lifted grains join at rest. Compiled only when
-``rules.erosion`` > 0.
+``rules.erosion_per_s`` > 0.
 """
 
 

@@ -9,7 +9,7 @@ m the rolling layer (quanta; slopes in SLOPE_ONE units per quantum per cell):
 - ``capacity``  = min_k (tan Phi0 d_k - (h - h_k)), the quanta the cell can gain before its
   bed is steeper than its own Phi0 towards some neighbour;
 - ``release``   = max_k over bed drops steeper than Phi0 of (s_k - (tan Phi0 - relax)) d_k;
-- ``room`` (only with ``rules.erosion``) = max_k ((h - h_k) - tan Phi1 d_k), the depth the bed
+- ``room`` (only with ``rules.erosion_per_s``) = max_k ((h - h_k) - tan Phi1 d_k), the depth the bed
   can lose before it is no steeper than Phi1 towards its steepest neighbour.
 
 Off the lattice counts as empty ground (height 0) where it is open, and not at all where
