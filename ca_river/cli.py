@@ -31,8 +31,8 @@ EXPERIMENT_HELP = {
     "stability": ("The stability table: the model, its ablations, every boundary and each numeric key at the "
                   "ends of its range (alone and in pairs), each run briefly or refused; a column per invariant "
                   "and the pile's flank and outflow checks per case (stability.csv).",
-                  "Running time: about 30 minutes on 2 busy cores (86 cases, mostly kernel compilation); --fast "
-                  "leaves out the 8192^2 lattice.",
+                  "Running time: about 40 minutes on 2 busy cores (89 cases, mostly kernel compilation); --fast "
+                  "leaves out the 8192^2 lattice. Exits 1 if any case is wrong.",
                   "ca-river experiment stability --fast", ("fast", "threads")),
     "kinematics": ("The revolving river against the paper's laws: piles at several fluxes and seeds (and one "
                    "cylinder); direction, turns after onset, omega against r and t, the mass-balance ratio, "

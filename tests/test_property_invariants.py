@@ -7,7 +7,8 @@ is checked with :func:`ca_river.running.invariants.check_state` every 60 steps.
 
 The stiff corner gets its share of the draws: half the run-outs are drawn below 0.05 cm
 (where the top speed vmax nears material.stop_speed_cm_s), a third of the Courant numbers are
-1 and a third of the stop speeds the default 4.4 cm/s. Drawn uniformly over the ranges (the
+1 (another third at least 0.5), a third of the stop speeds the default 4.4 cm/s, and a third
+of the fluxes zero (the others log-uniform over the range or above 0.1 cm^3/s). Drawn uniformly over the ranges (the
 first version of this test), 12 examples never reached the negative rolling layer; drawn so,
 with the stop-speed floor uncapped (friction.bounded) and the run-out refusal removed, the
 test fails on it (docs/model.md, 'Stiff and extreme scenes (issue 15)').

@@ -14,10 +14,12 @@ one column each:
   Phi0, at most :data:`~ca_river.running.invariants.SLOPE_TOLERANCE_DEG`.
 
 Then two physical checks. Where a pile forms (a footprint of at least
-:data:`MIN_PILE_CELLS` cells' radius), its flank (median over azimuth of the slope between
-0.3 and 0.8 of the footprint radius) must lie in the band from ``min(Phi1, Phi0 - relax)``
-to ``Phi0``, widened by the quenched scatter of Phi0 and by :data:`FLANK_TOL_DEG` (the rules
-stop grains between Phi1 and Phi0 and relax a failing cell to ``relax_deg`` below Phi0).
+:data:`MIN_PILE_CELLS` cells' radius, and on a closed boundary no more poured than the cone
+at Phi0 that fits inside: a filled box is flat), its flank (median over azimuth of the slope between
+0.3 and 0.8 of the footprint radius) must lie in the band of :func:`flank_band_deg`, from
+``min(Phi1, Phi0 - relax)`` to ``Phi0``, widened by the quenched scatter of Phi0 and by
+:data:`FLANK_TOL_DEG` (the rules stop grains between Phi1 and Phi0 and relax a failing cell
+to ``relax_deg`` below Phi0).
 Mass leaves only where the boundary is open: on a closed boundary (``bci``, ``box``) the
 outflow is 0, and on every boundary the mass residual is exactly 0.
 
@@ -83,7 +85,8 @@ def _key_extremes() -> list[tuple]:
         _case("drop height 0", "source.drop_height_cm=0"),
         _case("drop height 100 cm", "source.drop_height_cm=100"),
         _case("jet radius 0", "source.jet_radius_cm=0"),
-        _case("jet radius 100 cm (wider than the table)", "source.jet_radius_cm=100"),
+        _case("jet radius 1.5 cm (just inside the half-table)", "source.jet_radius_cm=1.5"),
+        _case("jet radius 100 cm (refused: wider than the table)", "source.jet_radius_cm=100"),
         _case("impact point on the table's edge", "source.x_cm=1.6"),
         _case("impact point off the table (refused)", "source.x_cm=1.7"),
         _case("pour_s 0", "source.pour_s=0"),
@@ -122,7 +125,8 @@ def _key_extremes() -> list[tuple]:
         _case("courant 0.05", "numerics.courant=0.05", pour=1.5, relax=0.5),
         _case("courant 1", "numerics.courant=1"),
         _case("quanta per cell 8", "numerics.quanta_per_cell=8"),
-        _case("quanta per cell 65536", "numerics.quanta_per_cell=65536"),
+        _case("quanta per cell 4096 (largest accepted)", "numerics.quanta_per_cell=4096"),
+        _case("quanta per cell 65536 (refused: range; it overflowed)", "numerics.quanta_per_cell=65536"),
     ]
 
 
@@ -218,15 +222,34 @@ def _worst_invariants(eng, scene, row: dict) -> None:
     row["max_slope_excess_deg"] = max(row.get("max_slope_excess_deg", -math.inf), excess_deg)
 
 
+def flank_band_deg(scene: dict) -> tuple[float, float]:
+    """The band a relaxed pile's flank must lie in (degrees): from min(Phi1, Phi0 - relax) to Phi0,
+    widened by the scatter of Phi0 and by :data:`FLANK_TOL_DEG`, at most a quarter of the lower angle
+    (on a 3 deg pile a 2 deg margin would accept a flat one)."""
+    mat, rules = scene["material"], scene["rules"]
+    low = min(mat["stop_angle_deg"], mat["rest_angle_deg"] - rules["relax_deg"])
+    tol = min(FLANK_TOL_DEG, 0.25 * low)
+    noise = rules["quenched_noise_deg"]
+    return low - noise - tol, mat["rest_angle_deg"] + noise + tol
+
+
+def _filled(eng, scene) -> bool:
+    """Whether a closed boundary holds more than the cone at Phi0 that fits in it (a fill has no flank)."""
+    p = eng.p
+    if p.boundary not in ("bci", "box"):
+        return False
+    a = scene["boundary"]["radius_cm"] if p.boundary == "bci" else scene["lattice"]["size_cm"] / 2
+    cone_cm3 = math.pi / 3 * a ** 3 * math.tan(math.radians(scene["material"]["rest_angle_deg"]))
+    return p.quanta_to_cm3(eng.counters()[0]) > cone_cm3
+
+
 def _flank(eng, scene, row: dict) -> None:
     """The pile's flank and its band (``pile`` False where no pile formed or the scene is a Hele-Shaw cell)."""
     p, mat, rules = eng.p, scene["material"], scene["rules"]
     static = eng.state()["static"].astype(float) * p.q_cm
     R = footprint_radius_cm(static, p.dx_cm)
-    row["pile"] = bool(p.boundary != "hele_shaw" and R >= MIN_PILE_CELLS * p.dx_cm)
-    row["flank_lo_deg"] = min(mat["stop_angle_deg"], mat["rest_angle_deg"] - rules["relax_deg"]) \
-        - rules["quenched_noise_deg"] - FLANK_TOL_DEG
-    row["flank_hi_deg"] = mat["rest_angle_deg"] + rules["quenched_noise_deg"] + FLANK_TOL_DEG
+    row["pile"] = bool(p.boundary != "hele_shaw" and R >= MIN_PILE_CELLS * p.dx_cm and not _filled(eng, scene))
+    row["flank_lo_deg"], row["flank_hi_deg"] = flank_band_deg(scene)
     if row["pile"]:
         centre = impact_centre(scene, static.shape, p.dx_cm)
         row["flank_deg"] = float(np.nanmedian(river.slope_by_azimuth(static, p.dx_cm, centre, 0.3 * R, 0.8 * R)))
@@ -263,7 +286,7 @@ def run_case(name: str, sets: list[str], pour_s: float, relax_s: float, threads:
         eng = Engine(p)
         pour = min(math.ceil(pour_s / p.dt_s), MAX_STEPS)
         total = min(pour + math.ceil(relax_s / p.dt_s), MAX_STEPS + MAX_STEPS // 2)
-        p.pour_steps = pour              # pour for exactly these steps, then let the pile come to rest
+        p.pour_steps = min(p.pour_steps, pour)   # pour these steps (or until source.pour_s), then let the pile rest
         done = 0
         for k in range(1, SAMPLES + 1):
             eng.advance(total * k // SAMPLES - done)

@@ -108,7 +108,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
         "skip_frozen": Key(True, bool, "-", "skip 16x16 blocks where nothing moved (the result is the same bit for bit)"),
         "serial_max_cells": Key(4096, int, "cells", "on the CPU, lattices of at most this many cells run 64 steps per launch in serial loops (on 2 cores 10x faster at 16^2, 1.4x at 64^2: ca-river bench; the same bits either way); 0: never", 0, 2**31 - 1),
-        "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell", 8, 65536),
+        "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell (at most 4096: 65536 overflowed, issue 15's stability table)", 8, 4096),
     },
 }
 
@@ -310,6 +310,11 @@ def _check_consistency(scene: dict) -> None:
         raise SceneError(
             f"numerics.quanta_per_cell = {scene['numerics']['quanta_per_cell']} makes a height quantum of {q_cm:.3g} cm, "
             f"too small to count a pile up to {tallest_cm:.3g} cm tall in 32-bit integers; use fewer quanta per cell.")
+    if not hele_shaw and src["jet_radius_cm"] > half:
+        # issue 15: a jet as wide as the table rains on all of it and no cone forms (flank -9.6 deg)
+        raise SceneError(f"source.jet_radius_cm = {src['jet_radius_cm']:g} is wider than the table (half-size {half:g} cm): "
+                         "the funnel's jet would rain on the whole lattice instead of building a pile; use a jet "
+                         "radius below lattice.size_cm / 2 (0.15 is the default).")
     if not hele_shaw and (abs(src["x_cm"]) > half or abs(src["y_cm"]) > half):
         raise SceneError(f"the impact point ({src['x_cm']:g}, {src['y_cm']:g}) cm lies off the lattice (half-size {half:g} cm).")
     _check_resolvable(scene)
