@@ -3,7 +3,7 @@
 The whole table (``ca-river experiment stability``, docs/stability.csv) compiles the engine
 once per case, about 25 s each on the shared 2-core machine; this runs one case of each
 kind: the model, an ablation preset, a closed boundary, a Hele-Shaw cell, a stiff corner and
-two refusals.
+three refusals. (The table's wrong rows are listed in docs/model.md, not pinned here.)
 """
 
 import pytest
@@ -11,7 +11,8 @@ import pytest
 from ca_river.experiments.stability import CASES, run_case
 
 SAMPLE = ["the model (defaults)", "preset no_hysteresis", "boundary box", "boundary hele_shaw",
-          "run-out 0.016 + courant 1", "run-out 0.001 cm (refused: issue 15)", "Phi0 = 85 deg (refused: range)"]
+          "erosion 1e4 /s + relax 10 + noise 5", "run-out 0.001 cm (refused: issue 15)",
+          "quanta per cell 65536 (refused: range; it overflowed)", "jet radius 100 cm (refused: wider than the table)"]
 BY_NAME = {c[0]: c for c in CASES}
 
 

@@ -203,7 +203,7 @@ def max_static_slope(engine) -> tuple[float, int]:
     return math.degrees(math.atan(tan)), int((steepest > rest).sum())
 
 
-def _worst_invariants(eng, scene, row: dict) -> None:
+def _worst_invariants(eng, row: dict) -> None:
     """Fold the current state's invariant measures into ``row`` (worst value so far)."""
     p, st = eng.p, eng.state()
     counters = [*eng.counters(), eng.speed_cap_hits()]
@@ -245,7 +245,7 @@ def _filled(eng, scene) -> bool:
 
 def _flank(eng, scene, row: dict) -> None:
     """The pile's flank and its band (``pile`` False where no pile formed or the scene is a Hele-Shaw cell)."""
-    p, mat, rules = eng.p, scene["material"], scene["rules"]
+    p = eng.p
     static = eng.state()["static"].astype(float) * p.q_cm
     R = footprint_radius_cm(static, p.dx_cm)
     row["pile"] = bool(p.boundary != "hele_shaw" and R >= MIN_PILE_CELLS * p.dx_cm and not _filled(eng, scene))
@@ -291,7 +291,7 @@ def run_case(name: str, sets: list[str], pour_s: float, relax_s: float, threads:
         for k in range(1, SAMPLES + 1):
             eng.advance(total * k // SAMPLES - done)
             done = total * k // SAMPLES
-            _worst_invariants(eng, scene, row)
+            _worst_invariants(eng, row)
         _flank(eng, scene, row)
         bal = eng.mass_balance()
         _, above = max_static_slope(eng)
