@@ -32,7 +32,7 @@ SCENES = {
                         "rules.rest_static=false"],
     **{f"preset_{name}": BASE + [f"rules.preset={name}"] for name in data.names("rules")},
     "no_river_terms": BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0",
-                              "rules.erosion=0"],
+                              "rules.erosion_per_s=0"],
     "erosion_without_thick": BASE + ["rules.thick_cm=0"],
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,

@@ -102,8 +102,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "saltation": Key(True, bool, "-", "landing grains fly material.saltation_cm before they can settle"),
         "vector_gravity": Key(True, bool, "-", "gravity acts on the layer's velocity as a vector (the 3x3 gradient of h + m): a layer rolling uphill slows down, so a crater's wall can hold moving grains (off: the speed grows with the steepest drop whatever the direction of motion)"),
         "flow_exponent": Key(2, int, "-", "the transport weights are (slope + inertia term)^p: p = 2 concentrates the flow on the steepest path (flow concentration), p = 1 is multiple-flow-direction", 1, 2),
-        "erosion": Key(0.1, float, "1/step", "BCRE exchange for moving layers: a layer faster than stop_speed on a bed steeper than Phi1 lifts erosion * m * (tan s - tan Phi1) / tan Phi1 of its bed per step (at most the excess over Phi1), so a river digs its bed towards Phi1; 0: off", 0.0, 1.0),
-        "thick_cm": Key(0.02, float, "cm", "frozen-side protection: a slow layer thicker than this settles only where its free surface is below Phi1 (rest_static and thin_layer stopping up to Phi0 apply to thinner layers only), and with rules.erosion only layers thicker than this erode; 0: off", 0.0, 10.0),
+        "erosion_per_s": Key(45.155, float, "1/s", "BCRE exchange rate for moving layers: a layer faster than stop_speed on a bed steeper than Phi1 lifts erosion_per_s * dt * m * (tan s - tan Phi1) / tan Phi1 of its bed per step of dt (at most the excess over Phi1; erosion_per_s * dt at most 1), so a river digs its bed towards Phi1; the default is 0.1 per step of the default time step (2.215 ms); 0: off", 0.0, 1e4),
+        "thick_cm": Key(0.02, float, "cm", "frozen-side protection: a slow layer thicker than this settles only where its free surface is below Phi1 (rest_static and thin_layer stopping up to Phi0 apply to thinner layers only), and with rules.erosion_per_s only layers thicker than this erode; 0: off", 0.0, 10.0),
         "inertia": Key(2.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1)", 0.0, 100.0),
         "quenched_noise_deg": Key(0.5, float, "deg", "half-width of the cell-to-cell scatter of Phi0", 0.0, 5.0),
         "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),
@@ -118,7 +118,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
         "skip_frozen": Key(True, bool, "-", "skip 16x16 blocks where nothing moved (the result is the same bit for bit)"),
         "serial_max_cells": Key(4096, int, "cells", "on the CPU, lattices of at most this many cells, and with skip_frozen larger ones while their awake blocks hold at most this many cells, run 64 steps per launch in serial loops (on 2 cores 10x faster at 16^2, 1.4x at 64^2: ca-river bench; the same bits either way); 0: never", 0, 2**31 - 1),
-        "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell", 8, 65536),
+        "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell (at most 4096: 65536 overflowed, issue 15's stability table)", 8, 4096),
     },
 }
 
@@ -321,6 +321,11 @@ def _check_consistency(scene: dict) -> None:
         raise SceneError(
             f"numerics.quanta_per_cell = {scene['numerics']['quanta_per_cell']} makes a height quantum of {q_cm:.3g} cm, "
             f"too small to count a pile up to {tallest_cm:.3g} cm tall in 32-bit integers; use fewer quanta per cell.")
+    if not hele_shaw and src["jet_radius_cm"] > half:
+        # issue 15: a jet as wide as the table rains on all of it and no cone forms (flank -9.6 deg)
+        raise SceneError(f"source.jet_radius_cm = {src['jet_radius_cm']:g} is wider than the table (half-size {half:g} cm): "
+                         "the funnel's jet would rain on the whole lattice instead of building a pile; use a jet "
+                         "radius below lattice.size_cm / 2 (0.15 is the default).")
     if not hele_shaw and (abs(src["x_cm"]) > half or abs(src["y_cm"]) > half):
         raise SceneError(f"the impact point ({src['x_cm']:g}, {src['y_cm']:g}) cm lies off the lattice (half-size {half:g} cm).")
     _check_resolvable(scene)

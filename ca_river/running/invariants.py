@@ -71,7 +71,7 @@ def likely_keys(scene: dict, p, invariant: str) -> str:
     if invariant == "species within layer":
         return "none of the grains.* keys: the species bookkeeping of terms/species.py (a bug, please report it)"
     return (f"material.rest_angle_deg = {mat['rest_angle_deg']:g}, rules.quenched_noise_deg = "
-            f"{rules['quenched_noise_deg']:g}, rules.erosion = {rules['erosion']:g} or lattice.dx_cm = {lat['dx_cm']:g}")
+            f"{rules['quenched_noise_deg']:g}, rules.erosion_per_s = {rules['erosion_per_s']:g} or lattice.dx_cm = {lat['dx_cm']:g}")
 
 
 def _where(p, idx: tuple[int, ...]) -> str:
