@@ -40,15 +40,17 @@ SCENES = {
     # random states only: flying layers pass vmax (on a grown heap no grain is in flight at step 400)
     "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],
     "hele_shaw_two_sizes": HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02"],
-    # random states only: walls, saltation, a layer always sorted
+    # random states only: flying layers pass vmax; walls, saltation, a layer always sorted
+    "hele_shaw_two_sizes_saltation": HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02", "material.saltation_cm=0.6"],
     "bci_two_sizes_sorted": BASE + TWO_SIZES + ["boundary.kind=bci", "boundary.radius_cm=1",
                                                 "grains.sieve_cm=0", "grains.coarse_share=0.7"],
 }
 GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_friction_saltation",
-                                                              "bci_two_sizes_sorted")]
+                                                              "hele_shaw_two_sizes_saltation", "bci_two_sizes_sorted")]
 #: The scenes stepped from random states too.
 RANDOM_STATE_SCENES = ["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
-                       "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes", "bci_two_sizes_sorted"]
+                       "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes_saltation",
+                       "bci_two_sizes_sorted"]
 
 #: The engine's scratch fields, in the order the passes write them.
 _PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),
