@@ -34,6 +34,8 @@ SCENES = {
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
+    "hele_shaw_deposition": HELE_SHAW + ["rules.deposition=0.1"],   # terms/deposition.py (research)
+    "hele_shaw_deposition_constant": HELE_SHAW + ["rules.deposition=0.03", "rules.deposition_deficit=false"],
     # random states only: flying layers pass vmax (on a grown heap no grain is in flight at step 400)
     "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],
 }
