@@ -35,7 +35,7 @@ def count_outlets(profile: np.ndarray, share: float) -> int:
     Examples
     --------
     >>> count_outlets(np.array([0, 5, 5, 0, 0, 3, 0, 4.0]), 0.5)
-    2
+    3
     >>> count_outlets(np.zeros(8), 0.5)
     0
     """

@@ -12,6 +12,13 @@ constant rate d = max(1, gamma * m): the ponds the rate acts on lie just below P
 leaves only the floor of one quantum a step (a 200-quantum layer takes 200 steps to
 settle) for any gamma up to about 0.15.
 
+With ``rules.deposition_confined`` the rate applies only to a layer confined sideways:
+both neighbours across its main axis of motion (j -+ 1 when |v_x| >= |v_y|, else i -+ 1)
+are walls or have a free surface no lower than its own less ``rules.deposition_side_cm``
+(a Hele-Shaw gap, a river's channel); elsewhere the pond settles as without the term. Why:
+on the pile the same slow, thick layer the rate carries down the strip sits on the cone's
+top and, not settling, spreads on every side (docs/model.md, "deposition on the pile").
+
 quanta (at most what :mod:`~.settling` would deposit: the layer, up to the Phi0
 capacity), instead of its whole depth at once: the deposition half of the BCRE exchange
 (Bouchaud, Cates, Ravi Prakash, Edwards 1994), the mirror of :mod:`~.erosion` above Phi1.
@@ -28,6 +35,27 @@ is compiled.
 
 import numpy as np
 import taichi as ti
+
+from ca_river.model.terms.boundaries import pad, ti_inside, ti_is_wall
+
+
+@ti.func
+def ti_side_high(eng: ti.template(), i, j, zc):
+    """Whether cell (i, j) confines a layer with free surface ``zc`` from the side."""
+    high = ti_is_wall(eng, i, j)
+    if not high and ti_inside(eng, i, j):
+        high = ti.i64(eng.static[i, j]) + ti.i64(eng.mobile[i, j]) >= zc - ti.i64(eng.p.deposition_side_quanta)
+    return high
+
+
+@ti.func
+def ti_confined(eng: ti.template(), i, j):
+    """Whether the layer of cell (i, j) is confined across its main axis of motion."""
+    zc = ti.i64(eng.static[i, j]) + ti.i64(eng.mobile[i, j])
+    di, dj = 0, 1
+    if ti.abs(eng.vel_x[i, j]) < ti.abs(eng.vel_y[i, j]):
+        di, dj = 1, 0
+    return ti_side_high(eng, i - di, j - dj, zc) and ti_side_high(eng, i + di, j + dj, zc)
 
 
 @ti.func
@@ -47,3 +75,16 @@ def pond_rate(p, m, surface, dep):
     flat = (p.stop_slope - np.maximum(surface, 0)) * m // p.stop_slope if p.deposition_deficit else m
     rate = np.minimum(np.maximum(flat * p.deposition_q16 // 65536, 1), dep)
     return np.where(surface < p.stop_slope, rate, dep)
+
+
+def confined(masks, p, h, m, vel_x, vel_y):
+    """:func:`ti_confined` for every cell."""
+    z = h + m
+    zp = pad(z)
+
+    def high(di, dj):
+        inside = ~masks.nb(masks.outside, di, dj)
+        return masks.nb(masks.blocked, di, dj) | (inside & (masks.nb(zp, di, dj) >= z - p.deposition_side_quanta))
+
+    along_i = np.abs(vel_x) >= np.abs(vel_y)
+    return np.where(along_i, high(0, -1) & high(0, 1), high(-1, 0) & high(1, 0))
