@@ -19,7 +19,7 @@ from collections.abc import Callable, Hashable
 
 #: Idle cores kept at most, and their lattice cells at most in all (a core holds about
 #: 100 bytes of fields per cell: 2**20 cells are about 100 MB).
-MAX_IDLE = 32
+MAX_IDLE = 64
 MAX_IDLE_CELLS = 1 << 20
 
 
