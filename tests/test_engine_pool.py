@@ -67,3 +67,21 @@ def test_no_kernel_code_reads_what_the_compile_key_leaves_out():
                 names = {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
                 offenders += [f"{module.__name__}.{node.name} reads .{name}" for name in sorted(names & banned)]
     assert not offenders, offenders
+
+
+def test_an_engine_freed_in_a_reference_cycle_leaves_a_sound_core():
+    # the garbage collector finalizes a cycle's objects in any order: the core must not free
+    # its fields while the engine hands it to the pool (this crashed the test process)
+    import gc
+
+    class Holder:
+        pass
+
+    holder = Holder()
+    holder.me, holder.engine = holder, build(SMALL)
+    holder.engine.advance(10)
+    del holder
+    gc.collect()
+    again = build(SMALL)                  # takes the core the cycle freed
+    again.advance(10)
+    assert again.mass_balance()["residual"] == 0 and again.state()["mobile"].sum() > 0

@@ -73,7 +73,8 @@ def test_the_river_turns_the_way_the_helicoid_says_and_its_mirror_the_other_way(
     assert turns >= 1.0, turns
     assert share > 0.5, share             # one outlet carries most of the flux
     mirrored = _helicoid_engine(3, mirror=True)
-    mirrored.advance(steps_for(mirrored, MIRROR_S))
+    for _ in range(int(MIRROR_S / SAMPLE_S)):       # the same steps as the first run's samples
+        mirrored.advance(steps_for(mirrored, SAMPLE_S))
     state_m = mirrored.state()
     for key in early:                      # the mirrored run is the exact mirror image ...
         expected = -early[key][::-1, :] if key == "vel_x" else early[key][::-1, :]

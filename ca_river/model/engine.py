@@ -191,16 +191,23 @@ class EngineCore:
         self._initial_values(params)
 
     def destroy(self) -> None:
-        """Free the fields' SNode tree (the pool calls this for a core it drops)."""
+        """Free the fields' SNode tree (the pool calls this for a core it drops).
+
+        A core of an earlier Taichi runtime (``ti.init`` ran again since) is left alone: its
+        tree went with that runtime, and destroying it by its id would free a tree of the
+        new runtime that happens to have the same id (a later launch on that tree's fields
+        then crashed the process)."""
         tree, self._tree = getattr(self, "_tree", None), None
-        if tree is not None:
+        if tree is not None and getattr(self, "generation", None) == POOL.generation:
             try:
                 tree.destroy()
-            except Exception:   # the runtime was reset (ti.init) since: its trees are gone already
+            except Exception:
                 pass
 
-    def __del__(self):
-        self.destroy()
+    # no __del__: an engine freed by the garbage collector with its core in one cycle would
+    # have the core destroy its tree while the engine hands it to the pool (a later fill on
+    # its fields crashed the process); the pool destroys the cores it drops, and a core of
+    # an earlier runtime has nothing left to destroy
 
     def _flags(self, p: Params) -> None:
         """Which optional terms and fields this scene compiles."""
