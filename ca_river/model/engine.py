@@ -443,16 +443,21 @@ class EngineCore:
 
     @ti.func
     def _send(self, i, j, share):
+        self._store_shares(self.send, self.step_out, i, j, share)
+
+    @ti.func
+    def _store_shares(self, sent: ti.template(), outflow: ti.template(), i, j, share):
+        """The 8 shares into ``sent``; what leaves by an open edge counted into ``outflow``."""
         lost = 0
         for k in ti.static(range(8)):
-            self.send[i, j, k] = share[k]
+            sent[i, j, k] = share[k]
             if ti.static(self.counts_outflow):
                 # walls get no share, so what leaves the lattice leaves by an open edge
                 if not ti_inside(self, i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])):
                     lost += share[k]
         if ti.static(self.counts_outflow):
             if lost > 0:
-                self.step_out[None] += ti.i64(lost)
+                outflow[None] += ti.i64(lost)
 
     @ti.func
     def _gather(self, i, j):
@@ -560,15 +565,7 @@ class EngineCore:
     def _send_coarse(self, step, i, j, m, share):
         """Pass 2: the coarse quanta of each share, and those that leave by an open edge."""
         coarse = species.ti_coarse_shares(m, self.mobile_c2[i, j], share, self._draw(species.SALT_SEND, step, i, j))
-        lost = 0
-        for k in ti.static(range(8)):
-            self.send_c[i, j, k] = coarse[k]
-            if ti.static(self.counts_outflow):
-                if not ti_inside(self, i + ti.static(NEIGH8[k][0]), j + ti.static(NEIGH8[k][1])):
-                    lost += coarse[k]
-        if ti.static(self.counts_outflow):
-            if lost > 0:
-                self.step_out_c[None] += ti.i64(lost)
+        self._store_shares(self.send_c, self.step_out_c, i, j, coarse)
 
     @ti.func
     def _gather_coarse(self, i, j):
