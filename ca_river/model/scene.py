@@ -439,7 +439,7 @@ def load_scene(source: str | Path | None = None, sets: list[str] | None = None) 
     else:
         found = data.find("scenes", str(source))
         if found is None:
-            raise SceneError(f"no scene file {source} and no built-in scene of that name; built-in scenes: {', '.join(data.names('scenes'))}.")
+            raise SceneError(f"no scene file {str(source)!r} and no built-in scene of that name; built-in scenes: {', '.join(data.names('scenes'))}.")
         path, name, where = found, str(source), f"built-in scene '{source}'"
     doc = read_toml(path)
     doc.pop("description", None)
