@@ -50,8 +50,8 @@ def wait_for_checkpoint_step(out, at_least, proc, timeout=120):
     raise AssertionError("no checkpoint appeared")
 
 
-def run_cli(*args, cwd=None, timeout=300):
-    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+def run_cli(*args, cwd=None, timeout=300, env=None):
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", **(env or {}))
     return subprocess.run([sys.executable, "-m", "ca_river.cli", *args], capture_output=True, text=True,
                           cwd=cwd, env=env, timeout=timeout)
 

@@ -21,9 +21,9 @@ def _final(out):
     return [read_npz(s) for s in snaps], (out / "timeseries.csv").read_text()
 
 
-def _run(tmp_path, name, *extra):
+def _run(tmp_path, name, *extra, env=None):
     out = tmp_path / name
-    res = run_cli("run", "--out", str(out), *SCENE, *extra)
+    res = run_cli("run", "--out", str(out), *SCENE, *extra, env=env)
     assert res.returncode == 0, res.stderr
     return out
 
@@ -41,13 +41,15 @@ def _assert_same(a, b):
     assert ma == mb and ma["residual_cm3"] == 0
 
 
-def test_one_and_two_threads_give_the_same_bits(tmp_path):
+def test_one_and_two_threads_and_taichi_optimisation_give_the_same_bits(tmp_path):
     # the 900-cell lattice would run serially (numerics.serial_max_cells): force the parallel
-    # launches here, and compare both with the serial run
+    # launches here, and compare both with the serial run; on the CPU Taichi's IR optimisation
+    # is off unless CA_RIVER_OPTIMIZE=1 (init_taichi)
     parallel = ["--set", "numerics.serial_max_cells=0"]
     t1 = _run(tmp_path, "t1", "--threads", "1", *parallel)
     _assert_same(t1, _run(tmp_path, "t2", "--threads", "2", *parallel))
     _assert_same(t1, _run(tmp_path, "serial", "--threads", "2"))
+    _assert_same(t1, _run(tmp_path, "optimised", "--threads", "2", *parallel, env={"CA_RIVER_OPTIMIZE": "1"}))
 
 
 def _vulkan_works():

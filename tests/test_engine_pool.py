@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ca_river.model.engine import compile_key
+from ca_river.model.kernel_params import compile_key
 from ca_river.model.pool import POOL
 from conftest import SMALL, build
 
@@ -15,10 +15,12 @@ def _final(eng, steps=300):
 def test_a_reused_core_gives_the_bits_of_a_new_one():
     first = build(SMALL + ["run.seed=3", "source.flux_cm3_s=1.0"])
     first.advance(200)                    # a dirty core: a grown pile, counters, awake blocks
-    other = ["run.seed=4", "source.flux_cm3_s=0.5"]
+    # the seed, the flux and the rules' constants (angles, run-out, stop speed) are read at run time
+    other = ["run.seed=4", "source.flux_cm3_s=0.5", "material.rest_angle_deg=34", "material.stop_angle_deg=30",
+             "material.runout_cm=0.4", "material.stop_speed_cm_s=0.8", "rules.erosion_per_s=30"]
     fresh = build(SMALL + other)          # `first` is alive, so this one gets a core of its own
     assert fresh._core is not first._core
-    assert compile_key(fresh.p) == compile_key(first.p), "seed and flux are read at run time"
+    assert compile_key(fresh.p) == compile_key(first.p), "seed, flux and constants are read at run time"
     expected = _final(fresh)
     core = first._core
     del first                             # its core goes back to the pool ...
@@ -43,7 +45,7 @@ def test_a_scene_with_other_compiled_constants_gets_another_core():
     key = compile_key(a.p)
     core = a._core
     del a
-    b = build(SMALL + ["material.stop_angle_deg=31"])
+    b = build(SMALL + ["rules.thin_layer=false"])
     assert compile_key(b.p) != key and b._core is not core
     assert any(c is core for c in POOL._idle.values()), "the freed core waits in the pool"
 
@@ -55,17 +57,24 @@ def test_no_kernel_code_reads_what_the_compile_key_leaves_out():
     import inspect
 
     from ca_river.model import engine, terms
-    from ca_river.model.engine import _HOST_ONLY
+    from ca_river.model.kernel_params import HOST_ONLY, RUN_TIME
 
     modules = [engine] + [__import__(f"ca_river.model.terms.{t}", fromlist=["x"]) for t in
                           ("blocks", "boundaries", "intmath", *(term.name for term in terms.TERMS))]
-    banned = {"seed_key", *_HOST_ONLY}
+    banned = {"seed_key", *HOST_ONLY}
     offenders = []
     for module in modules:
         for node in ast.walk(ast.parse(inspect.getsource(module))):
             if isinstance(node, ast.FunctionDef) and any("ti." in ast.unparse(d) for d in node.decorator_list):
-                names = {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
+                attrs = [n for n in ast.walk(node) if isinstance(n, ast.Attribute)]
+                names = {n.attr for n in attrs}
                 offenders += [f"{module.__name__}.{node.name} reads .{name}" for name in sorted(names & banned)]
+                # kernels read the scene through eng.kp, never the host's Params (eng.p), and a
+                # run-time constant only from its field (kp.NAME[None]), never compiled in
+                offenders += [f"{module.__name__}.{node.name} reads {ast.unparse(n)}" for n in attrs if n.attr == "p"]
+                subscripted = {id(n.value) for n in ast.walk(node) if isinstance(n, ast.Subscript)}
+                offenders += [f"{module.__name__}.{node.name} compiles in {ast.unparse(n)}" for n in attrs
+                              if n.attr in RUN_TIME and id(n) not in subscripted]
     assert not offenders, offenders
 
 

@@ -41,6 +41,7 @@ import dataclasses
 import numpy as np
 import taichi as ti
 
+from ca_river.model.kernel_params import KernelParams, compile_key
 from ca_river.model.pool import POOL
 from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
 from ca_river.model.terms.blocks import ti_block_cell, ti_wake_around
@@ -63,23 +64,33 @@ _INITIALISED: dict = {}
 SERIAL_CHUNK = 64
 
 
-def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
+def init_taichi(arch: str = "cpu", threads: int | None = None, optimize: bool | None = None) -> str:
     """Start Taichi once per process on ``arch`` ('cpu', 'vulkan', 'cuda' or 'auto').
 
     Returns the name of the arch actually in use. Calling it again with the same
     settings is free; with other settings it restarts the runtime.
+
+    ``optimize``: Taichi's own optimisation of the kernels' IR (``advanced_optimization``).
+    None reads the environment variable ``CA_RIVER_OPTIMIZE`` (``1`` on, ``0`` off) and without
+    it is off on the CPU and on for a GPU. Off, a step kernel compiles in about 2 s instead of
+    13-18 s on the CPU and steps as fast (LLVM still optimises the code; docs/model.md,
+    "Compiled once per process"); a GPU was not measured. The bits are the same either way.
     """
     import os
 
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-    key = (arch, threads)
+    if optimize is None:
+        chosen = os.environ.get("CA_RIVER_OPTIMIZE", "").strip()
+        optimize = chosen != "0" if chosen else arch != "cpu"
+    key = (arch, threads, bool(optimize))
     if _INITIALISED.get("key") == key:
         return _INITIALISED["arch"]
     archs = {"cpu": ti.cpu, "vulkan": ti.vulkan, "cuda": ti.cuda, "auto": None}
     # the disk cache of compiled kernels: Taichi's default cap (100 MB) is less than the test
     # suite's kernels, so it evicted as it went (it sat at 106 MB)
     kwargs = dict(default_ip=ti.i32, default_fp=ti.f32, fast_math=False, offline_cache=True,
-                  offline_cache_max_size_of_files=1 << 30, log_level=ti.ERROR, random_seed=0)
+                  offline_cache_max_size_of_files=1 << 30, log_level=ti.ERROR, random_seed=0,
+                  advanced_optimization=bool(optimize))
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
     import contextlib
@@ -101,6 +112,11 @@ def init_taichi(arch: str = "cpu", threads: int | None = None) -> str:
     POOL.forget()   # the old runtime's fields are gone with it
     _INITIALISED.update(key=key, arch=used)
     return used
+
+
+def ir_optimised() -> bool:
+    """Whether the running Taichi optimises the kernels' IR (see :func:`init_taichi`)."""
+    return bool(_INITIALISED.get("key", (None, None, False))[2])
 
 
 #: How each GPU backend is named and how a user gets one (the sentence of a missing backend).
@@ -172,6 +188,7 @@ class EngineCore:
         if self.serial or self.serial_when_quiet:
             self.inject_table = _place(builder, ti.i64, (SERIAL_CHUNK + 1,))   # the funnel's quanta by step
         self._field_names = sorted(set(vars(self)) - before)
+        self.kp = KernelParams(p, builder)   # what the kernels read of a scene; written by reset
         self._tree = builder.finalize()
         self._used = False
 
@@ -188,6 +205,7 @@ class EngineCore:
         self.seed_key = seed_key(params.seed)
         self.hash_key[None] = self.seed_key
         self.mirrored[None] = int(params.mirror)
+        self.kp.write(params)
         self._initial_values(params)
 
     def destroy(self) -> None:
@@ -287,7 +305,7 @@ class EngineCore:
     @ti.func
     def _rest(self, i, j):
         """The cell's tan Phi0 in slope units (scattered with quenched noise)."""
-        value = ti.i64(self.p.rest_slope)
+        value = self.kp.rest_slope[None]
         if ti.static(self.use_noise):
             value = self.rest_slope[i, j]
         return value
@@ -303,7 +321,7 @@ class EngineCore:
     def _is_slow(self, i, j):
         vx = ti.i64(self.vel_x[i, j])
         vy = ti.i64(self.vel_y[i, j])
-        return vx * vx + vy * vy <= ti.i64(self.p.stop_speed) * ti.i64(self.p.stop_speed)
+        return vx * vx + vy * vy <= self.kp.stop_speed[None] * self.kp.stop_speed[None]
 
     @ti.func
     def _join_at_rest(self, i, j, m_old, m_new):
@@ -332,10 +350,10 @@ class EngineCore:
                 # itself), so the order of the list, filled by an atomic counter, changes no bit
                 for t in range(ti.cast(self.n_awake[None], ti.i32) * BLOCK * BLOCK):
                     i, j = ti_block_cell(self, t)
-                    if i < self.p.nx and j < self.p.ny:
+                    if i < self.kp.nx and j < self.kp.ny:
                         self._cell_pass(pass_, step, i, j)
             else:
-                for i, j in ti.ndrange(self.p.nx, self.p.ny):
+                for i, j in ti.ndrange(self.kp.nx, self.kp.ny):
                     self._cell_pass(pass_, step, i, j)
         for k in range(self.jet_weight.shape[0]):
             self._source(k, inject_before, inject_after)  # 4
@@ -373,14 +391,14 @@ class EngineCore:
                     self._join_at_rest(i, j, mc, m_new)
             elif mc > 0:
                 slow = self._is_slow(i, j)
-                thick = ti_is_thick(self.p, mc)
+                thick = ti_is_thick(self.kp, mc)
                 at_rest = self.vel_x[i, j] == 0 and self.vel_y[i, j] == 0
                 if slow and not self._flying(i, j) and self._settles(i, j, mc, surface, steepest, rest, thick, at_rest):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
                     h_new = hc + dep
                     m_new = mc - dep
-                if ti.static(self.p.erosion_q16 > 0):
-                    ero = ti.cast(ti_lifted(self.p, hc, mc, steepest, room, slow, thick), ti.i32)
+                if ti.static(self.kp.on("erosion_q16")):
+                    ero = ti.cast(ti_lifted(self.kp, hc, mc, steepest, room, slow, thick), ti.i32)
                     if ero > 0:
                         h_new = hc - ero
                         m_new = mc + ero
@@ -406,10 +424,10 @@ class EngineCore:
             if total > 0:
                 surface = self.surf[i, j]
                 rest = self._rest(i, j)
-                speed = ti_gained_speed(self.p, vx, vy, _speed(vx, vy), surface, dropq)
+                speed = ti_gained_speed(self.kp, vx, vy, _speed(vx, vy), surface, dropq)
                 if not self._flying(i, j):
                     speed -= self._brake(i, j, m, rest)
-                speed, capped = ti_bounded(self.p, speed, surface, rest)
+                speed, capped = ti_bounded(self.kp, speed, surface, rest)
                 if capped:
                     self.step_cap[None] += 1   # the speed cap (the time-step limit) binds here
                 frac = ti_fractions(weight, total)
@@ -437,7 +455,7 @@ class EngineCore:
                 if ti_inside(self, ni, nj):
                     hn = ti.i64(self.static2[ni, nj] + self.mobile2[ni, nj])
                 dropq[k] = hc - hn
-                weight[k] = ti_weight(self.p, dropq[k], vx, vy, k)
+                weight[k] = ti_weight(self.kp, dropq[k], vx, vy, k)
                 total += weight[k]
         return weight, dropq, total
 
@@ -516,18 +534,18 @@ class EngineCore:
         """Pass 1's settling test, with the layer's species-dependent thresholds when there are two sizes."""
         stop = False
         if ti.static(self.use_species):
-            shift = species.ti_stop_shift(self.p, mc, self.mobile_c[i, j], self.static[i, j], self.active_c[i, j])
-            stop = ti_settles_at(self.p, mc, surface, steepest, rest + shift, thick, at_rest,
-                                 ti.i64(self.p.stop_slope) + shift, species.ti_h_stop(self.p, mc, self.mobile_c[i, j]))
+            shift = species.ti_stop_shift(self.kp, mc, self.mobile_c[i, j], self.static[i, j], self.active_c[i, j])
+            stop = ti_settles_at(self.kp, mc, surface, steepest, rest + shift, thick, at_rest,
+                                 self.kp.stop_slope[None] + shift, species.ti_h_stop(self.kp, mc, self.mobile_c[i, j]))
         else:
-            stop = ti_settles(self.p, mc, surface, steepest, rest, thick, at_rest)
+            stop = ti_settles(self.kp, mc, surface, steepest, rest, thick, at_rest)
         return stop
 
     @ti.func
     def _brake(self, i, j, m, rest):
         brake = ti.i64(0)
         if ti.static(self.use_species):
-            brake = ti_brake_with(self, m, rest, species.ti_h_stop(self.p, m, self.mobile_c2[i, j]))
+            brake = ti_brake_with(self, m, rest, species.ti_h_stop(self.kp, m, self.mobile_c2[i, j]))
         else:
             brake = ti_brake(self, m, rest)
         return brake
@@ -540,14 +558,14 @@ class EngineCore:
         mc = ti.i64(self.mobile_c[i, j])
         ac = ti.i64(self.active_c[i, j])
         sc = ti.i64(self.sub_c[i, j])
-        la = self.p.active_quanta
+        la = self.kp.active_quanta[None]
         if dh < 0:
             got, ac, sc = species.ti_take(h, ac, sc, -dh, la, self._draw(species.SALT_ACTIVE, step, i, j),
                                           self._draw(species.SALT_SUB, step, i, j),
                                           self._draw(species.SALT_REFILL, step, i, j))
             mc += got
         elif dh > 0:
-            dc = species.ti_deposited_coarse(self.p, self.mobile[i, j], mc, dh,
+            dc = species.ti_deposited_coarse(self.kp, self.mobile[i, j], mc, dh,
                                              self._draw(species.SALT_DEPOSIT, step, i, j))
             ac, sc = species.ti_put(h, ac, sc, dh, dc, la, self._draw(species.SALT_BURY, step, i, j))
             mc -= dc
@@ -584,8 +602,8 @@ class EngineCore:
     def _pour_coarse(self, k, inject_before, inject_after, add):
         """Pass 4: the coarse quanta among jet cell k's poured ones."""
         c = self.jet_cell[k]
-        add_c = species.ti_poured_coarse(self.p, inject_before, inject_after, self.jet_weight[k],
-                                         ti.i64(self.p.jet_weight_total), add)
+        add_c = species.ti_poured_coarse(self.kp, inject_before, inject_after, self.jet_weight[k],
+                                         ti.i64(self.kp.jet_weight_total), add)
         self.mobile_c[c] += ti.cast(add_c, ti.i32)
         self.step_in_c[None] += add_c
 
@@ -695,21 +713,6 @@ class EngineCore:
         if self.use_species:
             balance.update(species.coarse_balance(st, *self.coarse_counters()))
         return balance
-
-
-#: Params the kernels do not compile in (the funnel's schedule, the physical scales, and the
-#: seed and the mirror, which they read from fields): scenes that differ only in these share
-#: one core.
-_HOST_ONLY = frozenset({"seed", "mirror", "dx_cm", "q_cm", "dt_s", "quanta_volume_cm3", "inject_rate", "pour_steps", "vmax_cm_s",
-                        "salt_speed_cm_s"})
-
-
-def compile_key(p: Params) -> tuple:
-    """Everything of ``p`` that the kernels compile in: the flags, the integer constants, the
-    shapes and which host arrays exist. Two scenes of one key run on one compiled core."""
-    scalars = tuple((f.name, getattr(p, f.name)) for f in dataclasses.fields(p)
-                    if f.name not in _HOST_ONLY and not isinstance(getattr(p, f.name), np.ndarray))
-    return scalars + (("jet_cells", len(p.jet_cells)), ("jet_weight_total", p.jet_weight_total))
 
 
 class Engine:

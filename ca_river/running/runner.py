@@ -411,6 +411,7 @@ class _Run:
             "arch": "cpu" if self.arch_used in ("x64", "arm64") else self.arch_used,
             "arch_detail": self.arch_used,
             "threads": self.threads_used(),
+            "taichi_ir_optimised": _ir_optimised(),
             "seed": self.scene["run"]["seed"],
             "steps": self.step,
             "sim_time_s": self.step * p.dt_s,
@@ -431,3 +432,9 @@ class _Run:
             "errors": self.error_indicators(balance),
             **{k: v for obs in self.observers for k, v in obs.summary(self.rows).items()},
         }
+
+
+def _ir_optimised() -> bool:
+    from ca_river.model.engine import ir_optimised
+
+    return ir_optimised()

@@ -25,7 +25,7 @@ PAD = 2
 
 @ti.func
 def ti_inside(eng: ti.template(), i, j):
-    return 0 <= i < eng.p.nx and 0 <= j < eng.p.ny
+    return 0 <= i < eng.kp.nx and 0 <= j < eng.kp.ny
 
 
 @ti.func
@@ -34,7 +34,7 @@ def ti_is_wall(eng: ti.template(), i, j):
     blocked = False
     if not ti_inside(eng, i, j):
         if ti.static(eng.open_far_end):
-            blocked = not (i >= eng.p.nx and 0 <= j < eng.p.ny)
+            blocked = not (i >= eng.kp.nx and 0 <= j < eng.kp.ny)
         elif ti.static(not eng.open_edge):
             blocked = True
     else:

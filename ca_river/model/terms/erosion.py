@@ -22,12 +22,12 @@ import taichi as ti
 def ti_lifted(p: ti.template(), hc, mc, steepest, room, slow, thick):
     """Quanta of bed the layer lifts this step (0 where it does not erode)."""
     ero = ti.i64(0)
-    erodes = (not slow) and steepest > ti.i64(p.stop_slope)
-    if ti.static(p.thick_quanta > 0):
+    erodes = (not slow) and steepest > p.stop_slope[None]
+    if ti.static(p.on("thick_quanta")):
         erodes = erodes and thick
     if erodes:
-        excess = (steepest - ti.i64(p.stop_slope)) * ti.i64(mc) // ti.i64(p.stop_slope)
-        ero = excess * ti.i64(p.erosion_q16) // 65536
+        excess = (steepest - p.stop_slope[None]) * ti.i64(mc) // p.stop_slope[None]
+        ero = excess * p.erosion_q16[None] // 65536
         ero = ti.min(ti.min(ero, room), ti.i64(hc))
     return ero
 

@@ -32,21 +32,21 @@ _SHIFT = 1 << 32
 @ti.func
 def ti_brake(eng: ti.template(), m, rest):
     """The speed a non-flying layer of ``m`` quanta loses this step (velocity units)."""
-    return ti_brake_with(eng, m, rest, ti.i64(eng.p.h_stop_quanta))
+    return ti_brake_with(eng, m, rest, eng.kp.h_stop_quanta[None])
 
 
 @ti.func
 def ti_brake_with(eng: ti.template(), m, rest, c):
     """:func:`ti_brake` with the layer's own thin-layer scale ``c`` (quanta; two grain sizes)."""
     brake = ti.i64(0)
-    if ti.static(eng.p.thin_friction):
-        mu = ti.i64(eng.p.stop_slope) + (rest - ti.i64(eng.p.stop_slope)) * c // (ti.i64(m) + c)
-        brake = ti_sdiv(mu * ti.i64(eng.p.gravity_gain), ti.i64(_SHIFT))
+    if ti.static(eng.kp.thin_friction):
+        mu = eng.kp.stop_slope[None] + (rest - eng.kp.stop_slope[None]) * c // (ti.i64(m) + c)
+        brake = ti_sdiv(mu * eng.kp.gravity_gain[None], ti.i64(_SHIFT))
     else:
-        brake = ti.i64(eng.p.friction)
+        brake = eng.kp.friction[None]
     if ti.static(eng.use_wall_friction):
-        mu_w = ti.i64(eng.p.wall_friction_slope) * ti.i64(m) // ti.static(eng.p.gap_quanta)
-        brake += ti_sdiv(mu_w * ti.i64(eng.p.gravity_gain), ti.i64(_SHIFT))
+        mu_w = eng.kp.wall_friction_slope[None] * ti.i64(m) // eng.kp.gap_quanta[None]
+        brake += ti_sdiv(mu_w * eng.kp.gravity_gain[None], ti.i64(_SHIFT))
     return brake
 
 
@@ -70,9 +70,9 @@ def brake_with(p, m, rest, go, c):
 @ti.func
 def ti_bounded(p: ti.template(), speed, surface, rest):
     """(speed within [0, vmax] and rolling where the surface is steeper than Phi0, capped?)."""
-    capped = speed > ti.i64(p.vmax)
-    s = ti.min(ti.max(speed, ti.i64(0)), ti.i64(p.vmax))
-    floor = ti.min(ti.i64(p.stop_speed), ti.i64(p.vmax))
+    capped = speed > p.vmax[None]
+    s = ti.min(ti.max(speed, ti.i64(0)), p.vmax[None])
+    floor = ti.min(p.stop_speed[None], p.vmax[None])
     if surface > rest and s < floor:
         s = floor
     return s, capped

@@ -24,11 +24,11 @@ def ti_gained_speed(p: ti.template(), vx, vy, speed, surface, dropq):
     if ti.static(p.vector_gravity):
         gx = (2 * (dropq[0] - dropq[1]) + (dropq[4] - dropq[7]) + (dropq[5] - dropq[6])) * 8192
         gy = (2 * (dropq[2] - dropq[3]) + (dropq[4] - dropq[7]) + (dropq[6] - dropq[5])) * 8192
-        nvx = vx + ti_sdiv(gx * ti.i64(p.gravity_gain), ti.i64(_SHIFT))
-        nvy = vy + ti_sdiv(gy * ti.i64(p.gravity_gain), ti.i64(_SHIFT))
+        nvx = vx + ti_sdiv(gx * p.gravity_gain[None], ti.i64(_SHIFT))
+        nvy = vy + ti_sdiv(gy * p.gravity_gain[None], ti.i64(_SHIFT))
         new_speed = ti_isqrt(nvx * nvx + nvy * nvy)
     else:
-        new_speed = speed + ti_sdiv(surface * ti.i64(p.gravity_gain), ti.i64(_SHIFT))
+        new_speed = speed + ti_sdiv(surface * p.gravity_gain[None], ti.i64(_SHIFT))
     return new_speed
 
 

@@ -32,8 +32,8 @@ def ti_draw(eng: ti.template(), step, i, j):
     cell_i = i
     mirrored = eng.mirrored[None] != 0     # read at run time: a run and its mirror share one compiled core
     if mirrored:
-        cell_i = eng.p.nx - 1 - i
-    x = ti_hash32(ti.cast(eng.hash_key[None], ti.u32), step, cell_i * eng.p.ny + j)
+        cell_i = eng.kp.nx - 1 - i
+    x = ti_hash32(ti.cast(eng.hash_key[None], ti.u32), step, cell_i * eng.kp.ny + j)
     u = ti.cast(x >> ti.u32(8), ti.i64) << 4
     start = ti.cast(x & ti.u32(7), ti.i32)
     sense = 1 - 2 * ti.cast((x >> ti.u32(3)) & ti.u32(1), ti.i32)
@@ -60,7 +60,7 @@ def ti_fractions(weight, total):
 def ti_shares(eng: ti.template(), step, i, j, mm, frac):
     """The 8 integer shares of ``mm`` = m * speed."""
     share = ti.Vector([0] * 8)
-    if ti.static(eng.p.random):
+    if ti.static(eng.kp.random):
         u, rank = ti_draw(eng, step, i, j)
         for k in ti.static(range(8)):
             before = ti.i64(0)

@@ -31,16 +31,16 @@ import taichi as ti
 @ti.func
 def ti_is_thick(p: ti.template(), mc):
     thick = False
-    if ti.static(p.thick_quanta > 0):
-        thick = mc > ti.static(p.thick_quanta)
+    if ti.static(p.on("thick_quanta")):
+        thick = mc > p.thick_quanta[None]
     return thick
 
 
 @ti.func
 def ti_settles(p: ti.template(), mc, surface, steepest, rest, thick, at_rest):
     """Whether a slow, landed layer of ``mc`` quanta settles (``at_rest``: its velocity is 0)."""
-    return ti_settles_at(p, mc, surface, steepest, rest, thick, at_rest, ti.i64(p.stop_slope),
-                         ti.i64(p.h_stop_quanta))
+    return ti_settles_at(p, mc, surface, steepest, rest, thick, at_rest, p.stop_slope[None],
+                         p.h_stop_quanta[None])
 
 
 @ti.func

@@ -19,7 +19,7 @@ from ca_river.model.terms.intmath import sdiv, ti_sdiv
 def ti_pour(eng: ti.template(), k, inject_before, inject_after):
     """Land jet cell ``k``'s quanta of this step; return how many."""
     w = eng.jet_weight[k]
-    wsum = ti.i64(eng.p.jet_weight_total)
+    wsum = ti.i64(eng.kp.jet_weight_total)
     add = (inject_after * w) // wsum - (inject_before * w) // wsum
     if add > 0:
         c = eng.jet_cell[k]
@@ -29,7 +29,7 @@ def ti_pour(eng: ti.template(), k, inject_before, inject_after):
         eng.vel_x[c] = ti.cast(ti_sdiv(old * eng.vel_x[c] + add * v[0], total), ti.i32)
         eng.vel_y[c] = ti.cast(ti_sdiv(old * eng.vel_y[c] + add * v[1], total), ti.i32)
         if ti.static(eng.use_flight):
-            eng.flight[c] = ti.cast((old * eng.flight[c] + add * eng.p.flight_steps) // total, ti.i32)
+            eng.flight[c] = ti.cast((old * eng.flight[c] + add * eng.kp.flight_steps[None]) // total, ti.i32)
         eng.mobile[c] = ti.cast(total, ti.i32)
     return add
 

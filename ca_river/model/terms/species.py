@@ -64,8 +64,8 @@ def ti_species_draw(eng: ti.template(), salt, step, i, j):
     """A 32-bit draw of (seed, salt, step, cell), the cell reflected as the rounding's with ``run.mirror``."""
     cell_i = i
     if eng.mirrored[None] != 0:          # the seed and the mirror are read at run time (pooled cores)
-        cell_i = eng.p.nx - 1 - i
-    return ti_hash32(ti.cast(eng.hash_key[None], ti.u32) ^ ti.u32(salt), step, cell_i * eng.p.ny + j)
+        cell_i = eng.kp.nx - 1 - i
+    return ti_hash32(ti.cast(eng.hash_key[None], ti.u32) ^ ti.u32(salt), step, cell_i * eng.kp.ny + j)
 
 
 def species_draw(key: int, salt: int, step: int, cells: np.ndarray) -> np.ndarray:
@@ -150,7 +150,7 @@ def put(h, ac, sc, d, dc, la, d4):
 def ti_deposited_coarse(p: ti.template(), m, mc, dep, d5):
     """Coarse quanta in the ``dep`` quanta a layer of ``m`` (``mc`` coarse) deposits: fines first if sorted."""
     dc = ti.i64(0)
-    if m > ti.static(p.sieve_quanta):
+    if m > p.sieve_quanta[None]:
         dc = ti.max(ti.i64(dep) - (ti.i64(m) - ti.i64(mc)), ti.i64(0))
     else:
         dc = ti_part(mc, dep, m, d5)
@@ -165,13 +165,13 @@ def deposited_coarse(p, m, mc, dep, d5):
 @ti.func
 def ti_stop_shift(p: ti.template(), m, mc, h, ac):
     """The shift (slope units) of a layer's settling thresholds on its surface (bilinear in the fractions)."""
-    a = ti.min(ti.i64(h), ti.i64(p.active_quanta))
+    a = ti.min(ti.i64(h), p.active_quanta[None])
     shift = ti.i64(0)
     if a > 0 and m > 0:
         f = ti.i64(mc)
         ff = ti.i64(m) - f
         g = ti.i64(ac)
-        num = (f * (a - g) * ti.i64(p.shift_cf) + ff * g * ti.i64(p.shift_fc) + f * g * ti.i64(p.shift_cc))
+        num = (f * (a - g) * p.shift_cf[None] + ff * g * p.shift_fc[None] + f * g * p.shift_cc[None])
         shift = ti_sdiv(num, ti.i64(m) * a)
     return shift
 
@@ -187,7 +187,7 @@ def stop_shift(p, m, mc, h, ac):
 @ti.func
 def ti_h_stop(p: ti.template(), m, mc):
     """The thin-layer scale c (quanta) of a layer of ``m`` quanta, ``mc`` of them coarse (m > 0)."""
-    return ti.i64(p.h_stop_quanta) + ti.i64(p.h_stop_extra) * ti.i64(mc) // ti.max(ti.i64(m), ti.i64(1))
+    return p.h_stop_quanta[None] + p.h_stop_extra[None] * ti.i64(mc) // ti.max(ti.i64(m), ti.i64(1))
 
 
 def h_stop(p, m, mc):
@@ -233,8 +233,8 @@ def coarse_shares(m, mc, shares, x, go):
 @ti.func
 def ti_poured_coarse(p: ti.template(), inject_before, inject_after, w, wsum, add):
     """Coarse quanta among the ``add`` quanta a jet cell of weight ``w`` gets this step."""
-    cb = inject_before * ti.i64(p.coarse_q16) >> 16
-    ca = inject_after * ti.i64(p.coarse_q16) >> 16
+    cb = inject_before * p.coarse_q16[None] >> 16
+    ca = inject_after * p.coarse_q16[None] >> 16
     return ti.min((ca * w) // wsum - (cb * w) // wsum, ti.i64(add))
 
 

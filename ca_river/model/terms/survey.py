@@ -51,9 +51,9 @@ def ti_survey(eng: ti.template(), i, j, rest):
             surface = ti.max(surface, ti.i64(hc + mc - hn - mn) * ti.static(INV_DIST[k]))
             capacity = ti.min(capacity, rest // ti.static(INV_DIST[k]) - drop)
             if slope > rest:
-                release = ti.max(release, (slope - (rest - ti.i64(eng.p.relax_drop))) // ti.static(INV_DIST[k]))
-            if ti.static(eng.p.erosion_q16 > 0):
-                room = ti.max(room, drop - ti.i64(eng.p.stop_slope) // ti.static(INV_DIST[k]))
+                release = ti.max(release, (slope - (rest - eng.kp.relax_drop[None])) // ti.static(INV_DIST[k]))
+            if ti.static(eng.kp.on("erosion_q16")):
+                room = ti.max(room, drop - eng.kp.stop_slope[None] // ti.static(INV_DIST[k]))
     return steepest, surface, capacity, release, room
 
 

@@ -26,7 +26,7 @@ def ti_weight(p: ti.template(), drop, vx, vy, k: ti.template()):
     w = drop * ti.static(INV_DIST[k])
     if ti.static(p.directional):
         along = (vx * ti.static(UNIT8[k][0]) + vy * ti.static(UNIT8[k][1])) // VEL_ONE
-        w += along * ti.i64(p.inertia_slope) // ti.i64(p.vmax)
+        w += along * p.inertia_slope[None] // p.vmax[None]
     w = ti.max(w, ti.i64(0))
     if ti.static(p.flow_exponent == 2):
         w = (w >> 8) * (w >> 8)   # w^2, scaled so that it stays in i64
