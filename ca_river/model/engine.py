@@ -45,6 +45,7 @@ from ca_river.model.pool import POOL
 from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
 from ca_river.model.terms.blocks import ti_block_cell, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
+from ca_river.model.terms.deposition import ti_confined, ti_pond_rate
 from ca_river.model.terms.erosion import ti_lifted
 from ca_river.model.terms.failure import ti_fails, ti_released
 from ca_river.model.terms.friction import ti_bounded, ti_brake, ti_brake_with
@@ -377,6 +378,13 @@ class EngineCore:
                 at_rest = self.vel_x[i, j] == 0 and self.vel_y[i, j] == 0
                 if slow and not self._flying(i, j) and self._settles(i, j, mc, surface, steepest, rest, thick, at_rest):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
+                    if ti.static(self.p.deposition_q16 > 0):
+                        if thick and not at_rest:   # a moving thick layer settles only in a pond
+                            limited = True
+                            if ti.static(self.p.deposition_confined):
+                                limited = ti_confined(self, i, j)
+                            if limited:
+                                dep = ti.cast(ti_pond_rate(self.p, mc, surface, dep), ti.i32)
                     h_new = hc + dep
                     m_new = mc - dep
                 if ti.static(self.p.erosion_q16 > 0):

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from ca_river.model.params import NEIGH8, Params, seed_key
-from ca_river.model.terms import erosion, failure, friction, gather, gravity, rounding, settling, source, species, transport
+from ca_river.model.terms import deposition, erosion, failure, friction, gather, gravity, rounding, settling, source, species, transport
 from ca_river.model.terms.boundaries import Masks, pad
 from ca_river.model.terms.intmath import dilute, isqrt
 from ca_river.model.terms.survey import survey
@@ -226,6 +226,11 @@ class ReferenceStepper:
         at_rest = (self.vel_x == 0) & (self.vel_y == 0)
         stop = layer & slow & landed & self._settles(m, surface, steepest, rest, thick, at_rest)
         dep = settling.deposit(m, capacity)
+        if p.deposition_q16 > 0:   # a moving thick layer settles only in a pond
+            limited = thick & ~at_rest
+            if p.deposition_confined:
+                limited &= deposition.confined(self.masks, p, h, m, self.vel_x, self.vel_y)
+            dep = np.where(limited, deposition.pond_rate(p, m, surface, dep), dep)
         h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
         if p.erosion_q16 > 0:
             ero = np.where(layer, erosion.lifted(p, h, m, steepest, room, slow, thick), 0)

@@ -6,7 +6,7 @@ its numpy twin (the same name without the prefix). :class:`ca_river.model.engine
 Examples
 --------
 >>> [t.name for t in TERMS if t.step_pass == 1]
-['survey', 'failure', 'settling', 'erosion']
+['survey', 'failure', 'settling', 'deposition', 'erosion']
 >>> TERMS_BY_NAME["erosion"].keys
 ('rules.erosion_per_s', 'rules.thick_cm')
 """
@@ -41,6 +41,8 @@ TERMS: tuple[Term, ...] = (
     Term("failure", 1, ("material.rest_angle_deg", "rules.relax_deg", "rules.quenched_noise_deg")),
     Term("settling", 1, ("material.stop_angle_deg", "material.stop_speed_cm_s", "rules.rest_static",
                          "rules.thin_layer", "material.h_stop_cm", "rules.thick_cm")),
+    Term("deposition", 1, ("rules.deposition_per_s", "rules.deposition_deficit", "rules.deposition_confined",
+                           "rules.deposition_side_cm", "rules.thick_cm")),
     Term("erosion", 1, ("rules.erosion_per_s", "rules.thick_cm")),
     Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent")),
     Term("gravity", 2, ("rules.vector_gravity",)),
