@@ -43,11 +43,6 @@ SCENES = {
                                                   "rules.deposition_side_cm=0.004"],
     "bcii_deposition_confined": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.deposition_per_s=45.155",
                                  "rules.deposition_confined=true"],
-    "hele_shaw_deposition_thin": HELE_SHAW + ["rules.deposition_per_s=13.545", "rules.deposition_deficit=false",
-                                              "rules.deposition_confined=true", "rules.deposition_side_cm=0.008",
-                                              "rules.deposition_thin=true"],
-    "bcii_deposition_thin": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.deposition_per_s=45.155",
-                             "rules.deposition_confined=true", "rules.deposition_thin=true"],
     # random states only: flying layers pass vmax (on a grown heap no grain is in flight at step 400)
     "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],
     "hele_shaw_two_sizes": HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02"],
@@ -62,7 +57,7 @@ GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_fri
 RANDOM_STATE_SCENES = ["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
                        "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes_saltation",
                        "bci_two_sizes_sorted", "hele_shaw_deposition_confined",
-                       "bcii_deposition_confined", "hele_shaw_deposition_thin", "bcii_deposition_thin"]
+                       "bcii_deposition_confined"]
 
 #: The engine's scratch fields, in the order the passes write them.
 _PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),

@@ -379,15 +379,12 @@ class EngineCore:
                 if slow and not self._flying(i, j) and self._settles(i, j, mc, surface, steepest, rest, thick, at_rest):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
                     if ti.static(self.p.deposition_q16 > 0):
-                        moving = thick and not at_rest   # a moving thick layer settles only in a pond
-                        if ti.static(self.p.deposition_thin):
-                            moving = not at_rest
-                        if moving:
+                        if thick and not at_rest:   # a moving thick layer settles only in a pond
                             limited = True
                             if ti.static(self.p.deposition_confined):
                                 limited = ti_confined(self, i, j)
                             if limited:
-                                dep = ti.cast(ti_pond_rate(self.p, mc, surface, dep, thick), ti.i32)
+                                dep = ti.cast(ti_pond_rate(self.p, mc, surface, dep), ti.i32)
                     h_new = hc + dep
                     m_new = mc - dep
                 if ti.static(self.p.erosion_q16 > 0):

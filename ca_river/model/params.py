@@ -100,7 +100,6 @@ class Params:
     deposition_deficit: bool = True   # terms/deposition.py: the rate scales with (tan Phi1 - s) / tan Phi1
     deposition_confined: bool = False # terms/deposition.py: the rate applies only to layers confined sideways
     deposition_side_quanta: int = 0   # terms/deposition.py: the sideways tolerance (quanta)
-    deposition_thin: bool = False     # terms/deposition.py: thin moving layers deposit at the constant rate too
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
     serial_max_cells: int = 0         # lattices up to this many cells step serially, several steps per launch (CPU)
@@ -201,7 +200,7 @@ def make_params(scene: dict) -> Params:
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=erosion_q16(rules["erosion_per_s"], dt),
         thick_quanta=round(rules["thick_cm"] / q_cm), deposition_q16=erosion_q16(rules["deposition_per_s"], dt),
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
-        deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm), deposition_thin=rules["deposition_thin"],
+        deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,

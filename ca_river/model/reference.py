@@ -227,10 +227,10 @@ class ReferenceStepper:
         stop = layer & slow & landed & self._settles(m, surface, steepest, rest, thick, at_rest)
         dep = settling.deposit(m, capacity)
         if p.deposition_q16 > 0:   # a moving thick layer settles only in a pond
-            limited = (thick | p.deposition_thin) & ~at_rest
+            limited = thick & ~at_rest
             if p.deposition_confined:
                 limited &= deposition.confined(self.masks, p, h, m, self.vel_x, self.vel_y)
-            dep = np.where(limited, deposition.pond_rate(p, m, surface, dep, thick), dep)
+            dep = np.where(limited, deposition.pond_rate(p, m, surface, dep), dep)
         h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
         if p.erosion_q16 > 0:
             ero = np.where(layer, erosion.lifted(p, h, m, steepest, room, slow, thick), 0)

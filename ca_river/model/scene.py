@@ -108,7 +108,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "deposition_deficit": Key(True, bool, "-", "research term (issue 14, with rules.deposition_per_s): true: the pond deposition rate scales with (tan Phi1 - tan s) / tan Phi1 (BCRE); false: a constant rate, deposition_per_s * dt * m per step"),
         "deposition_confined": Key(False, bool, "-", "research term (issue 14, with rules.deposition_per_s): the pond rate applies only to a layer confined sideways (both neighbours across its main axis of motion walls or no lower than its free surface less rules.deposition_side_cm); elsewhere the pond settles whole"),
         "deposition_side_cm": Key(0.0, float, "cm", "research term (issue 14, with rules.deposition_confined): how much lower a side neighbour's free surface may be and still confine the layer", 0.0, 10.0),
-        "deposition_thin": Key(False, bool, "-", "research term (issue 14, session 6, with rules.deposition_per_s): a slow, moving layer no thicker than rules.thick_cm also deposits at the constant rate (at least one quantum a step) wherever it settles, confined as with rules.deposition_confined, instead of settling whole"),
         "inertia": Key(2.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1)", 0.0, 100.0),
         "quenched_noise_deg": Key(0.5, float, "deg", "half-width of the cell-to-cell scatter of Phi0", 0.0, 5.0),
         "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),

@@ -19,13 +19,7 @@ are walls or have a free surface no lower than its own less ``rules.deposition_s
 on the pile the same slow, thick layer the rate carries down the strip sits on the cone's
 top and, not settling, spreads on every side (docs/model.md, "deposition on the pile").
 
-With ``rules.deposition_thin`` (session 6) a slow, moving (v != 0) layer no thicker than
-``rules.thick_cm`` also deposits at the constant rate d = max(1, gamma * m) wherever a
-clause of :mod:`~.settling` settles it (in practice one quantum a step), confined as above:
-the small heap's flow ended in a thin tip at about the stop speed, settled whole by the
-static-friction clause of thin layers (docs/model.md, "Stage 1, session 6").
-
-The rates are in quanta (at most what :mod:`~.settling` would deposit: the layer, up to the Phi0
+quanta (at most what :mod:`~.settling` would deposit: the layer, up to the Phi0
 capacity), instead of its whole depth at once: the deposition half of the BCRE exchange
 (Bouchaud, Cates, Ravi Prakash, Edwards 1994), the mirror of :mod:`~.erosion` above Phi1.
 Why: on a small Hele-Shaw heap the model's stream is thick (about 0.08 cm) and slower than
@@ -65,33 +59,22 @@ def ti_confined(eng: ti.template(), i, j):
 
 
 @ti.func
-def ti_pond_rate(p: ti.template(), mc, surface, dep, thick):
-    """Quanta a slow, moving layer of ``mc`` quanta deposits this step, at most ``dep``: a thick one
-    in a pond; with ``rules.deposition_thin`` a thin one wherever it settles (at the constant rate)."""
+def ti_pond_rate(p: ti.template(), mc, surface, dep):
+    """Quanta a slow, thick, moving layer of ``mc`` quanta deposits this step in a pond, at most ``dep``."""
     rate = ti.i64(dep)
-    limited = thick and surface < ti.i64(p.stop_slope)
-    if ti.static(p.deposition_thin):
-        if not thick:
-            limited = True
-    if limited:
+    if surface < ti.i64(p.stop_slope):
         flat = ti.i64(mc)
         if ti.static(p.deposition_deficit):
-            if thick:
-                flat = (ti.i64(p.stop_slope) - ti.max(surface, ti.i64(0))) * ti.i64(mc) // ti.i64(p.stop_slope)
+            flat = (ti.i64(p.stop_slope) - ti.max(surface, ti.i64(0))) * ti.i64(mc) // ti.i64(p.stop_slope)
         rate = ti.min(ti.max(flat * ti.i64(p.deposition_q16) // 65536, ti.i64(1)), ti.i64(dep))
     return rate
 
 
-def pond_rate(p, m, surface, dep, thick):
+def pond_rate(p, m, surface, dep):
     """:func:`ti_pond_rate` for every cell."""
-    flat = m
-    if p.deposition_deficit:
-        flat = np.where(thick, (p.stop_slope - np.maximum(surface, 0)) * m // p.stop_slope, m)
+    flat = (p.stop_slope - np.maximum(surface, 0)) * m // p.stop_slope if p.deposition_deficit else m
     rate = np.minimum(np.maximum(flat * p.deposition_q16 // 65536, 1), dep)
-    limited = thick & (surface < p.stop_slope)
-    if p.deposition_thin:
-        limited = limited | ~thick
-    return np.where(limited, rate, dep)
+    return np.where(surface < p.stop_slope, rate, dep)
 
 
 def side_high(masks, p, z, di, dj):
