@@ -2,7 +2,8 @@
 
 A slow, landed, moving layer thicker than ``rules.thick_cm`` whose free surface s is below
 tan Phi1 (the pond clause of :mod:`~.settling`, the only clause that settles a thick layer
-that has not come to rest) deposits, with ``rules.deposition_per_s`` > 0, gamma = deposition_per_s * dt (at most 1), per step only
+that has not come to rest) deposits, with ``rules.deposition_per_s`` > 0 and
+gamma = deposition_per_s * dt (at most 1), per step only
 
     d = max(1, gamma * m (tan Phi1 - s) / tan Phi1)
 
@@ -19,7 +20,7 @@ are walls or have a free surface no lower than its own less ``rules.deposition_s
 on the pile the same slow, thick layer the rate carries down the strip sits on the cone's
 top and, not settling, spreads on every side (docs/model.md, "deposition on the pile").
 
-quanta (at most what :mod:`~.settling` would deposit: the layer, up to the Phi0
+The rates are in quanta (at most what :mod:`~.settling` would deposit: the layer, up to the Phi0
 capacity), instead of its whole depth at once: the deposition half of the BCRE exchange
 (Bouchaud, Cates, Ravi Prakash, Edwards 1994), the mirror of :mod:`~.erosion` above Phi1.
 Why: on a small Hele-Shaw heap the model's stream is thick (about 0.08 cm) and slower than
@@ -28,8 +29,8 @@ whole column settles in one step; the kink this leaves makes the cell above sett
 next step, so a stop-up front climbs at 15-30 cm/s at every heap length (session 5,
 docs/model.md). With a rate, a stream crosses shallow dips and a kink climbs at a speed
 set by the exchange (the BCRE and Boutreux-de Gennes kink). A layer at rest (v = 0) and
-thin layers settle as before. Without ``rules.deposition_per_s`` (0, the default) nothing of it
-is compiled.
+thin layers settle as before. Without ``rules.deposition_per_s`` (0, the default) nothing
+of it is compiled.
 """
 
 
