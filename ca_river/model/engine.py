@@ -396,13 +396,13 @@ class EngineCore:
                 at_rest = self.vel_x[i, j] == 0 and self.vel_y[i, j] == 0
                 if slow and not self._flying(i, j) and self._settles(i, j, mc, surface, steepest, rest, thick, at_rest):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
-                    if ti.static(self.p.deposition_q16 > 0):
+                    if ti.static(self.kp.on("deposition_q16")):
                         if thick and not at_rest:   # a moving thick layer settles only in a pond
                             limited = True
-                            if ti.static(self.p.deposition_confined):
+                            if ti.static(self.kp.deposition_confined):
                                 limited = ti_confined(self, i, j)
                             if limited:
-                                dep = ti.cast(ti_pond_rate(self.p, mc, surface, dep), ti.i32)
+                                dep = ti.cast(ti_pond_rate(self.kp, mc, surface, dep), ti.i32)
                     h_new = hc + dep
                     m_new = mc - dep
                 if ti.static(self.kp.on("erosion_q16")):

@@ -26,7 +26,7 @@ from ca_river.model.params import Params
 #: beside i64 ones corrupted the state on the software Vulkan device).
 RUN_TIME = ("rest_slope", "stop_slope", "relax_drop", "h_stop_quanta", "vmax", "stop_speed",
             "gravity_gain", "inertia_slope", "friction", "flight_steps", "erosion_q16",
-            "thick_quanta", "wall_friction_slope", "gap_quanta", "coarse_q16", "active_quanta",
+            "thick_quanta", "deposition_q16", "deposition_side_quanta", "wall_friction_slope", "gap_quanta", "coarse_q16", "active_quanta",
             "sieve_quanta", "h_stop_extra", "shift_cf", "shift_fc", "shift_cc")
 
 #: Params the kernels do not read at all (the funnel's schedule, the physical scales, the jet's

@@ -45,7 +45,7 @@ def ti_side_high(eng: ti.template(), i, j, zc):
     """Whether cell (i, j) confines a layer with free surface ``zc`` from the side."""
     high = ti_is_wall(eng, i, j)
     if not high and ti_inside(eng, i, j):
-        high = ti.i64(eng.static[i, j]) + ti.i64(eng.mobile[i, j]) >= zc - ti.i64(eng.p.deposition_side_quanta)
+        high = ti.i64(eng.static[i, j]) + ti.i64(eng.mobile[i, j]) >= zc - eng.kp.deposition_side_quanta[None]
     return high
 
 
@@ -63,11 +63,11 @@ def ti_confined(eng: ti.template(), i, j):
 def ti_pond_rate(p: ti.template(), mc, surface, dep):
     """Quanta a slow, thick, moving layer of ``mc`` quanta deposits this step in a pond, at most ``dep``."""
     rate = ti.i64(dep)
-    if surface < ti.i64(p.stop_slope):
+    if surface < p.stop_slope[None]:
         flat = ti.i64(mc)
         if ti.static(p.deposition_deficit):
-            flat = (ti.i64(p.stop_slope) - ti.max(surface, ti.i64(0))) * ti.i64(mc) // ti.i64(p.stop_slope)
-        rate = ti.min(ti.max(flat * ti.i64(p.deposition_q16) // 65536, ti.i64(1)), ti.i64(dep))
+            flat = (p.stop_slope[None] - ti.max(surface, ti.i64(0))) * ti.i64(mc) // p.stop_slope[None]
+        rate = ti.min(ti.max(flat * p.deposition_q16[None] // 65536, ti.i64(1)), ti.i64(dep))
     return rate
 
 
