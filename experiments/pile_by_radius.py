@@ -1,0 +1,241 @@
+"""A grown pile's regime against its radius: labels, quiet share, stop-up fronts, rolling flank, turns.
+
+For each run folder (a pile grown with ``observe.river`` on), binned by the foot radius
+(``radius_cm`` of ``timeseries.csv``) in bins ``--bin-cm`` wide:
+
+- the regime shares of the classifier (``observe.regimes.label_history``: the run's own
+  ``regime`` column, recomputed from the samples), after the first window;
+- the quiet share (samples whose foot annulus holds no more than 1e-4 cm^3 of rolling
+  grains: the foot not fed);
+- the stop-up fronts that start in the bin (``observe.stopup``), their median speed and the
+  longest climb as a share of the foot radius where it began;
+- the median river share and the direction consistency (the continuous/unstable criteria);
+- the river's net turns in the bin (the tracker's unwrapped azimuth) and its median omega;
+- from the snapshots in the bin (``experiments/pile_rolling.py``): the share of the flank
+  rolling within 45 degrees of the river and away from it, and the outlets (median, max).
+
+Then, for the whole run: r1, r2, r3 (``observe.regimes.transition_radii``) and the exponent
+of |omega| against r over the bins after the onset in which the river is continuous in at
+least half the samples. ``--figure PNG`` draws the regime shares, the quiet share and the
+rolling flank away from the river against r, one panel per run.
+
+Example::
+
+    python experiments/pile_by_radius.py /work/runs-pile6/lead_seed3 --figure regime_vs_r.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ca_river.observe import regimes
+from ca_river.running.rundir import RunDir
+
+_ROLLING_PATH = Path(__file__).resolve().parent / "pile_rolling.py"
+_SPEC = importlib.util.spec_from_file_location("pile_rolling", _ROLLING_PATH)
+pile_rolling = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(pile_rolling)
+
+FLOW_THRESHOLD_CM3 = 1e-4        # the classifier's "flowing" foot (observe.regimes.classify)
+
+
+def front_events(time_s, front_radius, speeds, foot_radius, dx_cm: float) -> list[dict]:
+    """One row per stop-up front: where it started, its last speed and its climb's share of the foot.
+
+    A front is a run of samples with a positive speed; its climb began at the last sample
+    before it at which the front radius had not fallen by a cell (as in
+    ``observe.stopup.front_speed_cm_s``).
+
+    Examples
+    --------
+    >>> t = np.arange(6.0)
+    >>> r = np.array([6.0, 6.0, 5.0, 4.0, 3.0, 3.0])
+    >>> speed = np.array([0, 0, 0, 1.0, 1.0, 0])
+    >>> front_events(t, r, speed, np.full(6, 6.0), 0.1)
+    [{'index': 3, 'start_radius_cm': 6.0, 'speed_cm_s': 1.0, 'climb_share': 0.5}]
+    """
+    t, r = np.asarray(time_s, float), np.asarray(front_radius, float)
+    v, foot = np.nan_to_num(np.asarray(speeds, float)), np.asarray(foot_radius, float)
+    on = v > 0
+    events = []
+    for k in np.nonzero(on & ~np.r_[False, on[:-1]])[0]:
+        last = k
+        while last + 1 < t.size and on[last + 1]:
+            last += 1
+        start = k
+        while start > 0 and r[start - 1] - r[start] >= dx_cm * (1 - 1e-9):
+            start -= 1
+        climb = r[start] - r[last]
+        events.append({"index": int(k), "start_radius_cm": float(foot[start]), "speed_cm_s": float(v[last]),
+                       "climb_share": float(climb / foot[start]) if foot[start] > 0 else math.nan})
+    return events
+
+
+def net_turns(azimuth_deg) -> float:
+    """Turns between the first and the last finite (unwrapped) azimuth.
+
+    Examples
+    --------
+    >>> net_turns([np.nan, 10.0, 200.0, 730.0])
+    2.0
+    """
+    a = np.asarray(azimuth_deg, float)
+    a = a[np.isfinite(a)]
+    return float(a[-1] - a[0]) / 360.0 if a.size > 1 else 0.0
+
+
+def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled, dx_cm: float) -> list[dict]:
+    """Per radius bin, the time-series measures (regime shares, quiet share, fronts, turns)."""
+    t, r = np.asarray(ts["time_s"], float), np.asarray(ts["radius_cm"], float)
+    lab = np.asarray(labels)
+    flowing = np.nan_to_num(np.asarray(ts["foot_flux_cm3"], float)) > FLOW_THRESHOLD_CM3
+    az, omega = np.asarray(ts["river_azimuth_deg"], float), np.asarray(ts["omega_rad_s"], float)
+    share = np.asarray(ts["river_share"], float)
+    events = front_events(t, ts["front_radius_cm"], speeds, r, dx_cm)
+    rows = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (r >= lo) & (r < hi) & settled
+        if not sel.any():
+            continue
+        ev = [e for e in events if lo <= r[e["index"]] < hi]
+        row = {"r_lo": lo, "r_hi": hi, "t0": float(t[sel][0]), "t1": float(t[sel][-1]), "samples": int(sel.sum()),
+               "quiet": float(1.0 - flowing[sel].mean()), "fronts": len(ev),
+               "front_speed": float(np.median([e["speed_cm_s"] for e in ev])) if ev else math.nan,
+               "front_climb_max": max((e["climb_share"] for e in ev), default=math.nan),
+               "river_share": float(np.nanmedian(share[sel])) if np.isfinite(share[sel]).any() else math.nan,
+               "consistency": pile_rolling.direction_consistency(az[sel]),
+               "turns": net_turns(az[sel]),
+               "omega": float(np.nanmedian(omega[sel])) if np.isfinite(omega[sel]).any() else math.nan}
+        for name in regimes.LABELS:
+            row[name] = float((lab[sel] == name).mean())
+        rows.append(row)
+    return rows
+
+
+def add_snapshot_measures(run: str, rows: list[dict], ts: dict, thick_cm: float) -> None:
+    """Add the rolling shares and outlets of the snapshots whose time falls in each bin's time span."""
+    t, az = np.asarray(ts["time_s"], float), np.asarray(ts["river_azimuth_deg"], float)
+    opts = argparse.Namespace(min_cm=0.002, half_width=45.0, inner_cm=1.0, outlet_share=0.2)
+    snaps = []
+    for path in RunDir(run).snapshots():
+        t_snap = float(np.load(path)["time_s"])
+        snaps.append((t_snap, path))
+    for row in rows:
+        inside = [pile_rolling.snapshot_row(p, az[np.argmin(np.abs(t - ts_))], thick_cm, opts)
+                  for ts_, p in snaps if row["t0"] <= ts_ <= row["t1"]]
+        row["snapshots"] = len(inside)
+        for key in ("roll_river", "roll_away"):
+            row[key] = float(np.mean([s[key] for s in inside])) if inside else math.nan
+        outlets = [s["outlets"] for s in inside]
+        row["outlets"] = f"{np.median(outlets):.0f}, {max(outlets)}" if outlets else "-"
+
+
+def omega_exponent(rows: list[dict], onset_r: float) -> float:
+    """Slope of log|median omega| against log(bin middle) over continuous bins after the onset."""
+    pick = [(0.5 * (w["r_lo"] + w["r_hi"]), abs(w["omega"])) for w in rows
+            if w["r_lo"] >= math.floor(onset_r) and w["continuous"] >= 0.5 and np.isfinite(w["omega"])
+            and w["omega"] != 0]
+    if len(pick) < 2:
+        return math.nan
+    x, y = np.log([p[0] for p in pick]), np.log([p[1] for p in pick])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
+    """The per-bin rows and the run's totals."""
+    rd = RunDir(run)
+    scene, ts = rd.scene(), rd.timeseries()
+    labels, speeds = regimes.label_history(ts, scene)
+    t, r = np.asarray(ts["time_s"], float), np.asarray(ts["radius_cm"], float)
+    window = scene["observe"]["river_window_s"] / 2
+    settled = t - t[0] >= window                     # the first window has no settled label
+    edges = np.arange(0.0, math.ceil(float(np.nanmax(r)) / bin_cm) * bin_cm + bin_cm, bin_cm)
+    rows = series_rows(ts, labels, speeds, edges, settled, scene["lattice"]["dx_cm"])
+    add_snapshot_measures(run, rows, ts, scene["rules"]["thick_cm"])
+    radii = regimes.transition_radii(t, r, labels, window_s=window)
+    onset = np.nonzero(np.asarray(labels) == "continuous")[0]
+    onset_r = float(r[onset[0]]) if onset.size else math.nan
+    events = front_events(t, ts["front_radius_cm"], speeds, r, scene["lattice"]["dx_cm"])
+    flowing = np.nan_to_num(np.asarray(ts["foot_flux_cm3"], float)) > FLOW_THRESHOLD_CM3
+    totals = {**radii, "onset_r": onset_r, "final_r": float(r[-1]), "t_end": float(t[-1]),
+              "fronts": len(events), "quiet": float(1 - flowing[settled].mean()),
+              "omega_exponent": omega_exponent(rows, onset_r) if np.isfinite(onset_r) else math.nan}
+    for name in regimes.LABELS:
+        totals[name] = float(np.mean(np.asarray(labels)[settled] == name))
+    return rows, totals
+
+
+COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "fronts", "front v (cm/s)",
+           "longest climb / r", "river share", "consistency", "turns", "omega (rad/s)",
+           "rolling: river / away", "outlets")
+
+
+def table_line(w: dict) -> str:
+    """One markdown row of a bin."""
+    cells = [f"{w['r_lo']:g}–{w['r_hi']:g}", f"{w['t0']:.0f}–{w['t1']:.0f}", f"{w['continuous']:.2f}",
+             f"{w['unstable']:.2f}", f"{w['intermittent']:.2f}", f"{w['quiet']:.2f}", str(w["fronts"]),
+             f"{w['front_speed']:.2f}" if np.isfinite(w["front_speed"]) else "–",
+             f"{w['front_climb_max']:.2f}" if np.isfinite(w["front_climb_max"]) else "–",
+             f"{w['river_share']:.2f}", f"{w['consistency']:.2f}", f"{w['turns']:+.2f}", f"{w['omega']:+.4f}",
+             f"{w['roll_river']:.2f} / {w['roll_away']:.2f}", w["outlets"]]
+    return "| " + " | ".join(cells) + " |"
+
+
+def draw(results: list[tuple[str, list[dict]]], png: str) -> None:
+    """Regime shares (stacked bars), quiet share and the rolling flank away from the river against r."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from ca_river.experiments.phase_diagram import COLOURS
+
+    fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 3.6), squeeze=False)
+    for ax, (name, rows) in zip(axes[0], results):
+        mid = np.array([0.5 * (w["r_lo"] + w["r_hi"]) for w in rows])
+        width = 0.9 * (rows[0]["r_hi"] - rows[0]["r_lo"])
+        bottom = np.zeros(mid.size)
+        for lab in ("continuous", "unstable", "intermittent"):
+            v = np.array([w[lab] for w in rows])
+            ax.bar(mid, v, width, bottom=bottom, color=COLOURS[lab], label=lab)
+            bottom += v
+        ax.plot(mid, [w["quiet"] for w in rows], "k^-", label="quiet share (foot not fed)")
+        ax.plot(mid, [w["roll_away"] for w in rows], "ko--", mfc="white", label="flank rolling away from river")
+        ax.set_xlabel("pile radius r (cm)")
+        ax.set_ylabel("share")
+        ax.set_ylim(0, 1.05)
+        ax.set_title(name, fontsize=9)
+    axes[0][0].legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="run folders (piles with observe.river on)")
+    ap.add_argument("--bin-cm", type=float, default=1.0, help="radius bin width (cm)")
+    ap.add_argument("--figure", help="write the regime-against-r figure to this PNG")
+    ap.add_argument("--label", action="append", help="panel title per run (default: the folder)")
+    args = ap.parse_args(argv)
+    results = []
+    for k, run in enumerate(args.runs):
+        rows, tot = measure(run, args.bin_cm)
+        print(f"\n{run}: final r {tot['final_r']:.2f} cm at {tot['t_end']:.0f} s; onset r {tot['onset_r']:.2f}; "
+              f"r1 {tot['r1']:.2f}, r2 {tot['r2']:.2f}, r3 {tot['r3']:.2f}; fronts {tot['fronts']}; "
+              f"quiet {tot['quiet']:.3f}; shares cont/unst/interm {tot['continuous']:.2f} / {tot['unstable']:.2f} / "
+              f"{tot['intermittent']:.2f}; |omega| ~ r^{tot['omega_exponent']:.2f} (continuous bins after onset)")
+        print("| " + " | ".join(COLUMNS) + " |")
+        print("|" + " --- |" * len(COLUMNS))
+        for w in rows:
+            print(table_line(w))
+        label = args.label[k] if args.label and k < len(args.label) else run
+        results.append((label, rows))
+    if args.figure:
+        draw(results, args.figure)
+
+
+if __name__ == "__main__":
+    main()

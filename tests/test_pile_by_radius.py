@@ -1,0 +1,55 @@
+"""experiments/pile_by_radius.py on planted time series (no simulation)."""
+
+import doctest
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from ca_river.observe import regimes, stopup
+
+_PATH = Path(__file__).resolve().parent.parent / "experiments" / "pile_by_radius.py"
+_SPEC = importlib.util.spec_from_file_location("pile_by_radius", _PATH)
+by_radius = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(by_radius)
+
+
+def _pile(seconds=120.0, dt=0.2):
+    """A pile growing 2 -> 8 cm whose river turns steadily; the foot goes quiet in bursts beyond 6 cm,
+    and one front climbs from the foot half-way up the flank at 1.2 cm/s near t = 50 s."""
+    t = np.arange(0.0, seconds, dt)
+    r = 2.0 + 6.0 * t / seconds
+    quiet = (r >= 6.0) & ((t % 4.0) < 2.0)
+    front = r.copy()
+    climb = (t >= 50.0) & (t < 52.0)
+    front[climb] = r[climb] - 1.2 * (t[climb] - 50.0 + dt)
+    return {"time_s": t, "radius_cm": r, "foot_flux_cm3": np.where(quiet, 0.0, 0.01),
+            "river_azimuth_deg": 30.0 * t, "omega_rad_s": np.full(t.size, np.radians(30.0)),
+            "river_share": np.full(t.size, 0.8), "front_radius_cm": front, "front_azimuth_deg": np.zeros(t.size)}
+
+
+def test_doctests_hold():
+    assert doctest.testmod(by_radius).failed == 0
+
+
+def test_bins_read_the_planted_quiet_stretch_front_and_turns():
+    ts = _pile()
+    speeds = stopup.front_speed_cm_s(ts["time_s"], ts["front_radius_cm"], ts["front_azimuth_deg"], dx_cm=0.1,
+                                     foot_radius=ts["radius_cm"])
+    labels = regimes.classify(ts["time_s"], ts["foot_flux_cm3"], ts["river_azimuth_deg"], ts["river_share"],
+                              stopup_cm_s=speeds, window_s=10.0)
+    settled = ts["time_s"] >= 10.0
+    rows = by_radius.series_rows(ts, labels, speeds, np.arange(2.0, 9.0, 1.0), settled, 0.1)
+    by_lo = {w["r_lo"]: w for w in rows}
+    assert [w["r_lo"] for w in rows] == [2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
+    assert by_lo[4.0]["fronts"] == 1 and abs(by_lo[4.0]["front_speed"] - 1.2) < 0.05
+    assert 0.3 < by_lo[4.0]["front_climb_max"] < 0.6
+    assert sum(w["fronts"] for w in rows) == 1
+    for lo in (6.0, 7.0):                          # bursts and quiet spells: half the samples quiet
+        assert abs(by_lo[lo]["quiet"] - 0.5) < 0.05
+    assert by_lo[6.0]["intermittent"] > 0.5 and by_lo[7.0]["intermittent"] == 1.0   # the window fills up
+    # steady at 5-6 cm but for the window after the front (10 s reach past r = 5)
+    assert by_lo[5.0]["quiet"] == 0.0 and by_lo[5.0]["continuous"] > 0.85 and by_lo[5.0]["unstable"] == 0.0
+    assert abs(by_lo[5.0]["turns"] - 30.0 * 20.0 / 360.0) < 0.05      # 20 s per bin at 30 deg/s
+    rows_cont = [dict(w, continuous=1.0, omega=0.5 * (w["r_lo"] + w["r_hi"]) ** -2.0) for w in rows]
+    assert abs(by_radius.omega_exponent(rows_cont, 2.5) + 2.0) < 1e-9
