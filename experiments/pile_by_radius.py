@@ -10,7 +10,9 @@ For each run folder (a pile grown with ``observe.river`` on), binned by the foot
 - the stop-up fronts that start in the bin (``observe.stopup``), their median speed and the
   longest climb as a share of the foot radius where it began;
 - the median river share and the direction consistency (the continuous/unstable criteria);
-- the river's net turns in the bin (the tracker's unwrapped azimuth) and its median omega;
+- the river's net turns in the bin (the tracker's unwrapped azimuth), its median omega and
+  the median of |omega| over the mass balance 2F / (r^2 delta_r tan Phi0) (targets K7, with
+  delta_r the scene's ``material.runout_cm``);
 - from the snapshots in the bin (``experiments/pile_rolling.py``): the share of the flank
   rolling within 45 degrees of the river and away from it, and the outlets (median, max).
 
@@ -89,8 +91,13 @@ def net_turns(azimuth_deg) -> float:
     return float(a[-1] - a[0]) / 360.0 if a.size > 1 else 0.0
 
 
-def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled, dx_cm: float) -> list[dict]:
-    """Per radius bin, the time-series measures (regime shares, quiet share, fronts, turns)."""
+def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled, dx_cm: float,
+                omega_law=None) -> list[dict]:
+    """Per radius bin, the time-series measures (regime shares, quiet share, fronts, turns).
+
+    ``omega_law`` (optional): a function of r giving the mass balance's omega; each bin then
+    has ``omega_ratio``, the median of |omega| / law over its samples.
+    """
     t, r = np.asarray(ts["time_s"], float), np.asarray(ts["radius_cm"], float)
     lab = np.asarray(labels)
     flowing = np.nan_to_num(np.asarray(ts["foot_flux_cm3"], float)) > FLOW_THRESHOLD_CM3
@@ -110,7 +117,9 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
                "river_share": float(np.nanmedian(share[sel])) if np.isfinite(share[sel]).any() else math.nan,
                "consistency": pile_rolling.direction_consistency(az[sel]),
                "turns": net_turns(az[sel]),
-               "omega": float(np.nanmedian(omega[sel])) if np.isfinite(omega[sel]).any() else math.nan}
+               "omega": float(np.nanmedian(omega[sel])) if np.isfinite(omega[sel]).any() else math.nan,
+               "omega_ratio": (float(np.nanmedian(np.abs(omega[sel]) / omega_law(r[sel])))
+                               if omega_law is not None and np.isfinite(omega[sel]).any() else math.nan)}
         for name in regimes.LABELS:
             row[name] = float((lab[sel] == name).mean())
         rows.append(row)
@@ -155,7 +164,10 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
     window = scene["observe"]["river_window_s"] / 2
     settled = t - t[0] >= window                     # the first window has no settled label
     edges = np.arange(0.0, math.ceil(float(np.nanmax(r)) / bin_cm) * bin_cm + bin_cm, bin_cm)
-    rows = series_rows(ts, labels, speeds, edges, settled, scene["lattice"]["dx_cm"])
+    flux, tan_phi0 = scene["source"]["flux_cm3_s"], math.tan(math.radians(scene["material"]["rest_angle_deg"]))
+    runout = scene["material"]["runout_cm"]
+    law = lambda radius: 2 * flux / (radius ** 2 * runout * tan_phi0)       # K7 with delta_r = the run-out
+    rows = series_rows(ts, labels, speeds, edges, settled, scene["lattice"]["dx_cm"], omega_law=law)
     add_snapshot_measures(run, rows, ts, scene["rules"]["thick_cm"])
     radii = regimes.transition_radii(t, r, labels, window_s=window)
     onset = np.nonzero(np.asarray(labels) == "continuous")[0]
@@ -171,7 +183,7 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
 
 
 COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "fronts", "front v (cm/s)",
-           "longest climb / r", "river share", "consistency", "turns", "omega (rad/s)",
+           "longest climb / r", "river share", "consistency", "turns", "omega (rad/s)", "omega / mass balance",
            "rolling: river / away", "outlets")
 
 
@@ -182,6 +194,7 @@ def table_line(w: dict) -> str:
              f"{w['front_speed']:.2f}" if np.isfinite(w["front_speed"]) else "–",
              f"{w['front_climb_max']:.2f}" if np.isfinite(w["front_climb_max"]) else "–",
              f"{w['river_share']:.2f}", f"{w['consistency']:.2f}", f"{w['turns']:+.2f}", f"{w['omega']:+.4f}",
+             f"{w['omega_ratio']:.2f}",
              f"{w['roll_river']:.2f} / {w['roll_away']:.2f}", w["outlets"]]
     return "| " + " | ".join(cells) + " |"
 
