@@ -9,6 +9,8 @@ For each run folder (a pile grown with ``observe.river`` on), binned by the foot
   grains: the foot not fed);
 - the stop-up fronts that start in the bin (``observe.stopup``), their median speed and the
   longest climb as a share of the foot radius where it began;
+- the share of samples in which the river's fed flowing layer (``front_radius_cm``) ends more
+  than ``SHORT_CM`` short of the foot radius, and the share with no fed layer at all (NaN);
 - the median river share and the direction consistency (the continuous/unstable criteria);
 - the river's net turns in the bin (the tracker's unwrapped azimuth), its median omega and
   the median of |omega| over the mass balance 2F / (r^2 delta_r tan Phi0) (targets K7, with
@@ -44,6 +46,7 @@ pile_rolling = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(pile_rolling)
 
 FLOW_THRESHOLD_CM3 = 1e-4        # the classifier's "flowing" foot (observe.regimes.classify)
+SHORT_CM = 0.5                   # a river that ends this far above the foot has stopped short (5 cells)
 
 
 def front_events(time_s, front_radius, speeds, foot_radius, dx_cm: float) -> list[dict]:
@@ -104,6 +107,9 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
     az, omega = np.asarray(ts["river_azimuth_deg"], float), np.asarray(ts["omega_rad_s"], float)
     share = np.asarray(ts["river_share"], float)
     events = front_events(t, ts["front_radius_cm"], speeds, r, dx_cm)
+    front = np.asarray(ts["front_radius_cm"], float)
+    with np.errstate(invalid="ignore"):
+        short = r - front > SHORT_CM
     rows = []
     for lo, hi in zip(edges[:-1], edges[1:]):
         sel = (r >= lo) & (r < hi) & settled
@@ -112,6 +118,7 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
         ev = [e for e in events if lo <= r[e["index"]] < hi]
         row = {"r_lo": lo, "r_hi": hi, "t0": float(t[sel][0]), "t1": float(t[sel][-1]), "samples": int(sel.sum()),
                "quiet": float(1.0 - flowing[sel].mean()), "fronts": len(ev),
+               "short": float(short[sel].mean()), "unfed": float(np.isnan(front[sel]).mean()),
                "front_speed": float(np.median([e["speed_cm_s"] for e in ev])) if ev else math.nan,
                "front_climb_max": max((e["climb_share"] for e in ev), default=math.nan),
                "river_share": float(np.nanmedian(share[sel])) if np.isfinite(share[sel]).any() else math.nan,
@@ -182,7 +189,7 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
     return rows, totals
 
 
-COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "fronts", "front v (cm/s)",
+COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "river short / unfed", "fronts", "front v (cm/s)",
            "longest climb / r", "river share", "consistency", "turns", "omega (rad/s)", "omega / mass balance",
            "rolling: river / away", "outlets")
 
@@ -190,7 +197,8 @@ COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "fronts", "f
 def table_line(w: dict) -> str:
     """One markdown row of a bin."""
     cells = [f"{w['r_lo']:g}–{w['r_hi']:g}", f"{w['t0']:.0f}–{w['t1']:.0f}", f"{w['continuous']:.2f}",
-             f"{w['unstable']:.2f}", f"{w['intermittent']:.2f}", f"{w['quiet']:.2f}", str(w["fronts"]),
+             f"{w['unstable']:.2f}", f"{w['intermittent']:.2f}", f"{w['quiet']:.2f}",
+             f"{w['short']:.2f} / {w['unfed']:.2f}", str(w["fronts"]),
              f"{w['front_speed']:.2f}" if np.isfinite(w["front_speed"]) else "–",
              f"{w['front_climb_max']:.2f}" if np.isfinite(w["front_climb_max"]) else "–",
              f"{w['river_share']:.2f}", f"{w['consistency']:.2f}", f"{w['turns']:+.2f}", f"{w['omega']:+.4f}",

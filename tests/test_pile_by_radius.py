@@ -45,6 +45,7 @@ def test_bins_read_the_planted_quiet_stretch_front_and_turns():
     assert by_lo[4.0]["fronts"] == 1 and abs(by_lo[4.0]["front_speed"] - 1.2) < 0.05
     assert 0.3 < by_lo[4.0]["front_climb_max"] < 0.6
     assert sum(w["fronts"] for w in rows) == 1
+    assert 0.0 < by_lo[4.0]["short"] < 0.1 and by_lo[3.0]["short"] == 0.0 and by_lo[4.0]["unfed"] == 0.0
     for lo in (6.0, 7.0):                          # bursts and quiet spells: half the samples quiet
         assert abs(by_lo[lo]["quiet"] - 0.5) < 0.05
     assert by_lo[6.0]["intermittent"] > 0.5 and by_lo[7.0]["intermittent"] == 1.0   # the window fills up
