@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ca_river.observe import regimes
+from ca_river.observe.observables import footprint_radius_cm
 from ca_river.running.rundir import RunDir
 
 _ROLLING_PATH = Path(__file__).resolve().parent / "pile_rolling.py"
@@ -207,15 +208,38 @@ def table_line(w: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def draw(results: list[tuple[str, list[dict]]], png: str) -> None:
-    """Regime shares (stacked bars), quiet share and the rolling flank away from the river against r."""
+def draw_top_view(ax, snapshot_path: Path) -> None:
+    """The last snapshot from above: the shaded pile and its rolling layer (thicker than 20 um)."""
+    from matplotlib.colors import PowerNorm
+    from ca_river.running.render import hillshade
+
+    snap = np.load(snapshot_path)
+    static, mobile, dx = snap["static_cm"].astype(float), snap["mobile_cm"].astype(float), float(snap["dx_cm"])
+    n_i, n_j = static.shape
+    extent = [-(n_j * dx) / 2, (n_j * dx) / 2, -(n_i * dx) / 2, (n_i * dx) / 2]
+    ax.imshow(hillshade(static + mobile, dx).T, cmap="gray", origin="lower", extent=extent, vmin=0, vmax=1)
+    ax.imshow(np.ma.masked_less_equal(mobile, 0.002).T, cmap="autumn_r", origin="lower", extent=extent,
+              alpha=0.85, norm=PowerNorm(0.5, vmin=0.0, vmax=max(float(mobile.max()), 1e-3)))
+    reach = 1.15 * footprint_radius_cm(static, dx)
+    ax.set_xlim(-reach, reach)
+    ax.set_ylim(-reach, reach)
+    ax.set_title(f"t = {float(snap['time_s']):.0f} s: rolling layer > 20 um (red-yellow)", fontsize=9)
+    ax.set_xlabel("x (cm)")
+    ax.set_ylabel("y (cm)")
+
+
+def draw(results: list[tuple[str, list[dict], Path | None]], png: str) -> None:
+    """Per run: regime shares (stacked bars), quiet share and the rolling flank away from the river
+    against r; below, the last snapshot from above."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from ca_river.experiments.phase_diagram import COLOURS
 
-    fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 3.6), squeeze=False)
-    for ax, (name, rows) in zip(axes[0], results):
+    fig, axes = plt.subplots(2, len(results), figsize=(5.5 * len(results), 9.0), squeeze=False,
+                             gridspec_kw={"height_ratios": [1, 1.4]})
+    for k, (name, rows, last) in enumerate(results):
+        ax = axes[0][k]
         mid = np.array([0.5 * (w["r_lo"] + w["r_hi"]) for w in rows])
         width = 0.9 * (rows[0]["r_hi"] - rows[0]["r_lo"])
         bottom = np.zeros(mid.size)
@@ -224,14 +248,19 @@ def draw(results: list[tuple[str, list[dict]]], png: str) -> None:
             ax.bar(mid, v, width, bottom=bottom, color=COLOURS[lab], label=lab)
             bottom += v
         ax.plot(mid, [w["quiet"] for w in rows], "k^-", label="quiet share (foot not fed)")
+        ax.plot(mid, [w["short"] for w in rows], "kv:", label=f"river ends > {SHORT_CM:g} cm short of foot")
         ax.plot(mid, [w["roll_away"] for w in rows], "ko--", mfc="white", label="flank rolling away from river")
         ax.set_xlabel("pile radius r (cm)")
         ax.set_ylabel("share")
         ax.set_ylim(0, 1.05)
         ax.set_title(name, fontsize=9)
-    axes[0][0].legend(fontsize=7, loc="upper left")
+        if last is not None:
+            draw_top_view(axes[1][k], last)
+        else:
+            axes[1][k].axis("off")
+    axes[0][0].legend(fontsize=7, loc="center left", framealpha=0.9)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    fig.savefig(png, dpi=100)
 
 
 def main(argv=None) -> None:
@@ -253,7 +282,8 @@ def main(argv=None) -> None:
         for w in rows:
             print(table_line(w))
         label = args.label[k] if args.label and k < len(args.label) else run
-        results.append((label, rows))
+        snaps = RunDir(run).snapshots()
+        results.append((label, rows, snaps[-1] if snaps else None))
     if args.figure:
         draw(results, args.figure)
 
