@@ -6,7 +6,8 @@ For each run folder (a pile grown with ``observe.river`` on), binned by the foot
 - the regime shares of the classifier (``observe.regimes.label_history``: the run's own
   ``regime`` column, recomputed from the samples), after the first window;
 - the quiet share (samples whose foot annulus holds no more than 1e-4 cm^3 of rolling
-  grains: the foot not fed);
+  grains: the foot not fed) and the quiet spells that start in the bin (runs of such
+  samples: how many, median and longest duration);
 - the stop-up fronts that start in the bin (``observe.stopup``), their median speed and the
   longest climb as a share of the foot radius where it began;
 - the share of samples in which the river's fed flowing layer (``front_radius_cm``) ends more
@@ -82,6 +83,28 @@ def front_events(time_s, front_radius, speeds, foot_radius, dx_cm: float) -> lis
     return events
 
 
+def quiet_spells(time_s, flowing) -> list[tuple[int, float]]:
+    """(first sample, duration in s) of each run of samples whose foot is not fed.
+
+    A spell lasts from its first quiet sample to the next fed one (one sampling interval
+    for a single quiet sample).
+
+    Examples
+    --------
+    >>> quiet_spells(np.arange(8) * 0.2, np.array([1, 0, 0, 1, 1, 0, 1, 1], bool))
+    [(1, 0.4), (5, 0.2)]
+    """
+    t, quiet = np.asarray(time_s, float), ~np.asarray(flowing, bool)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    spells = []
+    for k in np.nonzero(quiet & ~np.r_[False, quiet[:-1]])[0]:
+        end = k
+        while end + 1 < t.size and quiet[end + 1]:
+            end += 1
+        spells.append((int(k), round(float(t[end] - t[k]) + dt, 9)))
+    return spells
+
+
 def net_turns(azimuth_deg) -> float:
     """Turns between the first and the last finite (unwrapped) azimuth.
 
@@ -108,6 +131,7 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
     az, omega = np.asarray(ts["river_azimuth_deg"], float), np.asarray(ts["omega_rad_s"], float)
     share = np.asarray(ts["river_share"], float)
     events = front_events(t, ts["front_radius_cm"], speeds, r, dx_cm)
+    spells = quiet_spells(t, flowing)
     front = np.asarray(ts["front_radius_cm"], float)
     with np.errstate(invalid="ignore"):
         short = r - front > SHORT_CM
@@ -117,8 +141,11 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
         if not sel.any():
             continue
         ev = [e for e in events if lo <= r[e["index"]] < hi]
+        quiet_s = [d for k, d in spells if lo <= r[k] < hi and settled[k]]
         row = {"r_lo": lo, "r_hi": hi, "t0": float(t[sel][0]), "t1": float(t[sel][-1]), "samples": int(sel.sum()),
                "quiet": float(1.0 - flowing[sel].mean()), "fronts": len(ev),
+               "spells": len(quiet_s), "spell_median": float(np.median(quiet_s)) if quiet_s else math.nan,
+               "spell_max": max(quiet_s, default=math.nan),
                "short": float(short[sel].mean()), "unfed": float(np.isnan(front[sel]).mean()),
                "front_speed": float(np.median([e["speed_cm_s"] for e in ev])) if ev else math.nan,
                "front_climb_max": max((e["climb_share"] for e in ev), default=math.nan),
@@ -190,7 +217,7 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
     return rows, totals
 
 
-COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "river short / unfed", "fronts", "front v (cm/s)",
+COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "quiet spells: n, median, max (s)", "river short / unfed", "fronts", "front v (cm/s)",
            "longest climb / r", "river share", "consistency", "turns", "omega (rad/s)", "omega / mass balance",
            "rolling: river / away", "outlets")
 
@@ -199,6 +226,7 @@ def table_line(w: dict) -> str:
     """One markdown row of a bin."""
     cells = [f"{w['r_lo']:g}–{w['r_hi']:g}", f"{w['t0']:.0f}–{w['t1']:.0f}", f"{w['continuous']:.2f}",
              f"{w['unstable']:.2f}", f"{w['intermittent']:.2f}", f"{w['quiet']:.2f}",
+             (f"{w['spells']}, {w['spell_median']:.1f}, {w['spell_max']:.1f}" if w["spells"] else "0"),
              f"{w['short']:.2f} / {w['unfed']:.2f}", str(w["fronts"]),
              f"{w['front_speed']:.2f}" if np.isfinite(w["front_speed"]) else "–",
              f"{w['front_climb_max']:.2f}" if np.isfinite(w["front_climb_max"]) else "–",

@@ -48,6 +48,8 @@ def test_bins_read_the_planted_quiet_stretch_front_and_turns():
     assert 0.0 < by_lo[4.0]["short"] < 0.1 and by_lo[3.0]["short"] == 0.0 and by_lo[4.0]["unfed"] == 0.0
     for lo in (6.0, 7.0):                          # bursts and quiet spells: half the samples quiet
         assert abs(by_lo[lo]["quiet"] - 0.5) < 0.05
+    assert by_lo[7.0]["spells"] == 5 and abs(by_lo[7.0]["spell_max"] - 2.0) < 1e-6   # planted: 2 s every 4 s
+    assert by_lo[5.0]["spells"] == 0
     assert by_lo[6.0]["intermittent"] > 0.5 and by_lo[7.0]["intermittent"] == 1.0   # the window fills up
     # steady at 5-6 cm but for the window after the front (10 s reach past r = 5)
     assert by_lo[5.0]["quiet"] == 0.0 and by_lo[5.0]["continuous"] > 0.85 and by_lo[5.0]["unstable"] == 0.0
