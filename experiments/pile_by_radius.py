@@ -7,7 +7,8 @@ For each run folder (a pile grown with ``observe.river`` on), binned by the foot
   ``regime`` column, recomputed from the samples), after the first window;
 - the quiet share (samples whose foot annulus holds no more than 1e-4 cm^3 of rolling
   grains: the foot not fed) and the quiet spells that start in the bin (runs of such
-  samples: how many, median and longest duration);
+  samples: how many, median and longest duration) and how far the river's azimuth moved over
+  them (the first fed sample after a spell against the last before it, median);
 - the stop-up fronts that start in the bin (``observe.stopup``), their median speed and the
   longest climb as a share of the foot radius where it began;
 - the share of samples in which the river's fed flowing layer (``front_radius_cm``) ends more
@@ -132,6 +133,7 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
     share = np.asarray(ts["river_share"], float)
     events = front_events(t, ts["front_radius_cm"], speeds, r, dx_cm)
     spells = quiet_spells(t, flowing)
+    dt = float(np.median(np.diff(t)))
     front = np.asarray(ts["front_radius_cm"], float)
     with np.errstate(invalid="ignore"):
         short = r - front > SHORT_CM
@@ -142,10 +144,14 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
             continue
         ev = [e for e in events if lo <= r[e["index"]] < hi]
         quiet_s = [d for k, d in spells if lo <= r[k] < hi and settled[k]]
+        # where the river comes back after a spell, against where it was before it (unwrapped azimuth)
+        shift = [abs(az[min(k + int(round(d / dt)), t.size - 1)] - az[k - 1]) for k, d in spells
+                 if lo <= r[k] < hi and settled[k] and k > 0]
         row = {"r_lo": lo, "r_hi": hi, "t0": float(t[sel][0]), "t1": float(t[sel][-1]), "samples": int(sel.sum()),
                "quiet": float(1.0 - flowing[sel].mean()), "fronts": len(ev),
                "spells": len(quiet_s), "spell_median": float(np.median(quiet_s)) if quiet_s else math.nan,
                "spell_max": max(quiet_s, default=math.nan),
+               "resume_shift_deg": float(np.nanmedian(shift)) if np.isfinite(shift).any() else math.nan,
                "short": float(short[sel].mean()), "unfed": float(np.isnan(front[sel]).mean()),
                "front_speed": float(np.median([e["speed_cm_s"] for e in ev])) if ev else math.nan,
                "front_climb_max": max((e["climb_share"] for e in ev), default=math.nan),
@@ -217,7 +223,31 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
     return rows, totals
 
 
-COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "quiet spells: n, median, max (s)", "river short / unfed", "fronts", "front v (cm/s)",
+def topography_from(run: str, t0: float) -> dict:
+    """``observe.topography.measure`` over the snapshots from ``t0`` on: how many have an outer
+    ring and deltas, and the medians of what they measure."""
+    from ca_river.experiments.phase_diagram import impact_centre
+    from ca_river.observe import topography
+
+    rd = RunDir(run)
+    scene, rows = rd.scene(), []
+    for path in rd.snapshots():
+        snap = np.load(path)
+        if float(snap["time_s"]) < t0:
+            continue
+        static, dx = snap["static_cm"].astype(float), float(snap["dx_cm"])
+        rows.append(topography.measure(static, dx, impact_centre(scene, static.shape, dx)))
+    with_delta = [m for m in rows if m["deltas"] > 0]
+    med = lambda key, among: float(np.nanmedian([m[key] for m in among])) if among else math.nan
+    return {"snapshots": len(rows), "with_ring": sum(m["ring_width_cm"] > 0 for m in rows),
+            "ring_max_cm": max((m["ring_width_cm"] for m in rows), default=math.nan),
+            "with_deltas": len(with_delta), "delta_base_cm": med("delta_base_cm", with_delta),
+            "delta_slope_deg": med("delta_slope_deg", with_delta), "delta_l_cm": med("delta_l_cm", with_delta),
+            "delta_l_predicted_cm": med("delta_l_predicted_cm", with_delta),
+            "outer_valley_deg": med("outer_valley_slope_deg", rows), "outer_crest_deg": med("outer_crest_slope_deg", rows)}
+
+
+COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "quiet spells: n, median, max (s)", "river moved over a spell (deg, median)", "river short / unfed", "fronts", "front v (cm/s)",
            "longest climb / r", "river share", "consistency", "turns", "omega (rad/s)", "omega / mass balance",
            "rolling: river / away", "outlets")
 
@@ -227,6 +257,7 @@ def table_line(w: dict) -> str:
     cells = [f"{w['r_lo']:g}–{w['r_hi']:g}", f"{w['t0']:.0f}–{w['t1']:.0f}", f"{w['continuous']:.2f}",
              f"{w['unstable']:.2f}", f"{w['intermittent']:.2f}", f"{w['quiet']:.2f}",
              (f"{w['spells']}, {w['spell_median']:.1f}, {w['spell_max']:.1f}" if w["spells"] else "0"),
+             f"{w['resume_shift_deg']:.0f}" if np.isfinite(w["resume_shift_deg"]) else "–",
              f"{w['short']:.2f} / {w['unfed']:.2f}", str(w["fronts"]),
              f"{w['front_speed']:.2f}" if np.isfinite(w["front_speed"]) else "–",
              f"{w['front_climb_max']:.2f}" if np.isfinite(w["front_climb_max"]) else "–",
@@ -297,6 +328,8 @@ def main(argv=None) -> None:
     ap.add_argument("--bin-cm", type=float, default=1.0, help="radius bin width (cm)")
     ap.add_argument("--figure", help="write the regime-against-r figure to this PNG")
     ap.add_argument("--label", action="append", help="panel title per run (default: the folder)")
+    ap.add_argument("--topography-from", type=float, help="also measure the topography of the snapshots from "
+                    "this time (s) on (outer ring, deltas, valley and crest slopes)")
     args = ap.parse_args(argv)
     results = []
     for k, run in enumerate(args.runs):
@@ -309,6 +342,11 @@ def main(argv=None) -> None:
         print("|" + " --- |" * len(COLUMNS))
         for w in rows:
             print(table_line(w))
+        if args.topography_from is not None:
+            topo = topography_from(run, args.topography_from)
+            print("topography from {:g} s: ".format(args.topography_from)
+                  + ", ".join(f"{key} {val:.2f}" if isinstance(val, float) else f"{key} {val}"
+                              for key, val in topo.items()))
         label = args.label[k] if args.label and k < len(args.label) else run
         snaps = RunDir(run).snapshots()
         results.append((label, rows, snaps[-1] if snaps else None))

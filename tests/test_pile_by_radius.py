@@ -50,6 +50,8 @@ def test_bins_read_the_planted_quiet_stretch_front_and_turns():
         assert abs(by_lo[lo]["quiet"] - 0.5) < 0.05
     assert by_lo[7.0]["spells"] == 5 and abs(by_lo[7.0]["spell_max"] - 2.0) < 1e-6   # planted: 2 s every 4 s
     assert by_lo[5.0]["spells"] == 0
+    # the planted river turns 30 deg/s: from the last fed sample before to the first after, 2.2 s
+    assert abs(by_lo[7.0]["resume_shift_deg"] - 30.0 * 2.2) < 1e-6
     assert by_lo[6.0]["intermittent"] > 0.5 and by_lo[7.0]["intermittent"] == 1.0   # the window fills up
     # steady at 5-6 cm but for the window after the front (10 s reach past r = 5)
     assert by_lo[5.0]["quiet"] == 0.0 and by_lo[5.0]["continuous"] > 0.85 and by_lo[5.0]["unstable"] == 0.0
