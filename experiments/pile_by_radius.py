@@ -4,7 +4,8 @@ For each run folder (a pile grown with ``observe.river`` on), binned by the foot
 (``radius_cm`` of ``timeseries.csv``) in bins ``--bin-cm`` wide:
 
 - the regime shares of the classifier (``observe.regimes.label_history``: the run's own
-  ``regime`` column, recomputed from the samples), after the first window;
+  ``regime`` column, recomputed from the samples), after the first window, and the share
+  that the quiet-share criterion alone (no stop-up fronts) calls intermittent;
 - the quiet share (samples whose foot annulus holds no more than 1e-4 cm^3 of rolling
   grains: the foot not fed) and the quiet spells that start in the bin (runs of such
   samples: how many, median and longest duration) and how far the river's azimuth moved over
@@ -120,11 +121,13 @@ def net_turns(azimuth_deg) -> float:
 
 
 def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled, dx_cm: float,
-                omega_law=None) -> list[dict]:
+                omega_law=None, quiet_labels=None) -> list[dict]:
     """Per radius bin, the time-series measures (regime shares, quiet share, fronts, turns).
 
     ``omega_law`` (optional): a function of r giving the mass balance's omega; each bin then
-    has ``omega_ratio``, the median of |omega| / law over its samples.
+    has ``omega_ratio``, the median of |omega| / law over its samples. ``quiet_labels``
+    (optional): the labels without the stop-up criterion; each bin then has
+    ``intermittent_quiet``, the share that the quiet share alone calls intermittent.
     """
     t, r = np.asarray(ts["time_s"], float), np.asarray(ts["radius_cm"], float)
     lab = np.asarray(labels)
@@ -163,6 +166,8 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
                                if omega_law is not None and np.isfinite(omega[sel]).any() else math.nan)}
         for name in regimes.LABELS:
             row[name] = float((lab[sel] == name).mean())
+        row["intermittent_quiet"] = (float((np.asarray(quiet_labels)[sel] == "intermittent").mean())
+                                     if quiet_labels is not None else math.nan)
         rows.append(row)
     return rows
 
@@ -208,7 +213,10 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
     flux, tan_phi0 = scene["source"]["flux_cm3_s"], math.tan(math.radians(scene["material"]["rest_angle_deg"]))
     runout = scene["material"]["runout_cm"]
     law = lambda radius: 2 * flux / (radius ** 2 * runout * tan_phi0)       # K7 with delta_r = the run-out
-    rows = series_rows(ts, labels, speeds, edges, settled, scene["lattice"]["dx_cm"], omega_law=law)
+    quiet_labels = regimes.classify(t, ts["foot_flux_cm3"], ts["river_azimuth_deg"], ts["river_share"],
+                                    stopup_cm_s=None, window_s=window)      # the quiet-share criterion alone
+    rows = series_rows(ts, labels, speeds, edges, settled, scene["lattice"]["dx_cm"], omega_law=law,
+                       quiet_labels=quiet_labels)
     add_snapshot_measures(run, rows, ts, scene["rules"]["thick_cm"])
     radii = regimes.transition_radii(t, r, labels, window_s=window)
     onset = np.nonzero(np.asarray(labels) == "continuous")[0]
@@ -247,7 +255,7 @@ def topography_from(run: str, t0: float) -> dict:
             "outer_valley_deg": med("outer_valley_slope_deg", rows), "outer_crest_deg": med("outer_crest_slope_deg", rows)}
 
 
-COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "quiet spells: n, median, max (s)", "river moved over a spell (deg, median)", "river short / unfed", "fronts", "front v (cm/s)",
+COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "interm. by quiet share alone", "quiet", "quiet spells: n, median, max (s)", "river moved over a spell (deg, median)", "river short / unfed", "fronts", "front v (cm/s)",
            "longest climb / r", "river share", "consistency", "turns", "omega (rad/s)", "omega / mass balance",
            "rolling: river / away", "outlets")
 
@@ -255,7 +263,7 @@ COLUMNS = ("r (cm)", "t (s)", "cont.", "unst.", "interm.", "quiet", "quiet spell
 def table_line(w: dict) -> str:
     """One markdown row of a bin."""
     cells = [f"{w['r_lo']:g}–{w['r_hi']:g}", f"{w['t0']:.0f}–{w['t1']:.0f}", f"{w['continuous']:.2f}",
-             f"{w['unstable']:.2f}", f"{w['intermittent']:.2f}", f"{w['quiet']:.2f}",
+             f"{w['unstable']:.2f}", f"{w['intermittent']:.2f}", f"{w['intermittent_quiet']:.2f}", f"{w['quiet']:.2f}",
              (f"{w['spells']}, {w['spell_median']:.1f}, {w['spell_max']:.1f}" if w["spells"] else "0"),
              f"{w['resume_shift_deg']:.0f}" if np.isfinite(w["resume_shift_deg"]) else "–",
              f"{w['short']:.2f} / {w['unfed']:.2f}", str(w["fronts"]),
