@@ -327,7 +327,7 @@ def draw(results: list[tuple[str, list[dict], Path | None]], png: str) -> None:
             axes[1][k].axis("off")
     axes[0][0].legend(fontsize=7, loc="center left", framealpha=0.9)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
+    fig.savefig(png, dpi=70)
 
 
 def main(argv=None) -> None:
