@@ -13,7 +13,7 @@ from ca_river.model.params import make_params
 from ca_river.model.reference import ReferenceStepper
 from ca_river.model.scene import load_scene
 from ca_river.running import runner
-from ca_river.running.invariants import InvariantViolation, check_state, speed_cap_causes
+from ca_river.running.invariants import InvariantViolation, SpeedCapMonitor, check_state, speed_cap_causes
 
 from conftest import build
 
@@ -82,7 +82,14 @@ def test_small_runout_keeps_layers_non_negative(monkeypatch):
 
 
 @pytest.mark.parametrize("sets,words", [
-    (["material.runout_cm=0.001"], ["material.runout_cm = 0.001", "use material.runout_cm >= 0.016"]),
+    (["material.runout_cm=0.001"], ["material.runout_cm = 0.001", "use material.runout_cm >= 0.16"]),
+    (["material.runout_cm=0.001", "source.flux_cm3_s=0"], ["use material.runout_cm >= 0.016"]),
+    (["material.runout_cm=0.1"], ["0.11 cm thick, more than 0.6 run-outs", "source.flux_cm3_s <= 0.27",
+                                  "source.jet_radius_cm >= 0.17", "material.runout_cm >= 0.16"]),
+    (["source.flux_cm3_s=2.3"], ["use source.flux_cm3_s <= 2.1"]),
+    (["source.flux_cm3_s=40"], ["source.flux_cm3_s = 40 lands on 4 jet cells", "use source.flux_cm3_s <="]),
+    (["material.stop_speed_cm_s=0"], ["material.stop_speed_cm_s = 0 is out of range", "at least 0.3"]),
+    (["rules.inertia=100"], ["rules.inertia = 100 is out of range", "at most 30"]),
     (["material.stop_angle_deg=1"], ["material.runout_cm = 0.4", "material.stop_speed_cm_s"]),
     (["lattice.dx_cm=1.5", "run.duration_s=20"], ["lattice.dx_cm = 1.5 is too coarse", "use lattice.dx_cm <= 0.58"]),
 ])
@@ -94,7 +101,10 @@ def test_unresolvable_scenes_are_refused(sets, words):
 
 
 def test_resolvable_scenes_are_accepted():
-    for sets in (["material.runout_cm=0.016"], ["material.stop_angle_deg=1", "material.stop_speed_cm_s=3"],
+    for sets in (["material.runout_cm=0.016", "source.flux_cm3_s=0.01"], ["material.runout_cm=0.16"],
+                 ["material.runout_cm=0.1", "source.jet_radius_cm=0.25"], ["material.runout_cm=0.1", "lattice.dx_cm=0.05"],
+                 ["source.flux_cm3_s=2"], ["material.stop_speed_cm_s=0.3"], ["rules.inertia=30"],
+                 ["material.stop_angle_deg=1", "material.stop_speed_cm_s=3", "source.flux_cm3_s=0.2"],
                  ["lattice.dx_cm=0.5", "run.duration_s=20"], ["source.flux_cm3_s=1e-4"], ["source.flux_cm3_s=0"],
                  ["boundary.kind=hele_shaw", "lattice.dx_cm=0.4", "boundary.gap_cm=0.4"]):
         load_scene("bcii", sets)
@@ -140,10 +150,11 @@ def test_speed_cap_causes_name_the_scene():
         scene = load_scene("bcii", list(sets))[0]
         return " ".join(speed_cap_causes(scene, make_params(scene)))
 
-    assert "source.flux_cm3_s = 40" in causes("source.flux_cm3_s=40")
+    assert "source.flux_cm3_s = 1 on a jet of 4 cells" in causes("source.flux_cm3_s=1")
     assert "angles Phi0 = 3" in causes("material.rest_angle_deg=3", "material.stop_angle_deg=2")
     assert "angles Phi0 = 75" in causes("material.rest_angle_deg=75", "material.stop_angle_deg=70")
-    assert "fast state" in causes("lattice.dx_cm=0.141") and "saltation" not in causes("source.flux_cm3_s=40")
+    assert "fast state" in causes("lattice.dx_cm=0.141") and "saltation" not in causes("source.flux_cm3_s=1")
+    assert "smaller than the pile" in causes("lattice.size_cm=0.8")
     assert "no scene key stands out" in causes()
 
 
@@ -153,3 +164,47 @@ def test_default_run_holds_its_invariants():
     for _ in range(5):
         eng.advance(200)
         check_state(scene, eng.p, eng.state(), eng.step_count * eng.p.dt_s)
+
+
+def _monitor(*sets):
+    scene = load_scene("bcii", ["lattice.size_cm=1.6", *sets])[0]
+    p = make_params(scene)
+    return SpeedCapMonitor(scene, p), p
+
+
+def test_speed_cap_check_needs_a_sustained_share():
+    """More than 5 % of the rolling cells held at the cap at 2 samples over >= 1 s fails; a transient does not."""
+    mon, p = _monitor()
+    rolling = np.zeros((p.nx, p.ny), np.int32)
+    rolling[:10, :10] = 1                                   # 100 rolling cells
+    steps = int(0.6 / p.dt_s)                               # samples 0.6 s apart
+    mon.check(10 * steps, steps, rolling)                   # 10 % once: a transient
+    mon.check(10 * steps, 2 * steps, rolling)               # 0 %: the streak ends
+    mon.check(10 * steps + 6 * steps, 3 * steps, rolling)   # 6 %
+    with pytest.raises(InvariantViolation) as exc:
+        mon.check(10 * steps + 12 * steps, 4 * steps, rolling)   # 6 % again, 1.2 s since the streak began
+    assert exc.value.invariant == "speed cap"
+    msg = str(exc.value)
+    assert "the speed cap held 6% of the rolling cells" in msg and "likely because" in msg and msg.count(". ") == 0
+
+
+def test_speed_cap_check_resumes_where_it_stopped():
+    mon, p = _monitor()
+    rolling = np.ones((p.nx, p.ny), np.int32)
+    cells, steps = rolling.size, int(0.6 / p.dt_s)
+    mon.check(cells * steps, steps, rolling)                # every cell at the cap
+    again, _ = _monitor()
+    again.restore(mon.remembered())
+    with pytest.raises(InvariantViolation, match="speed cap held 100%"):
+        again.check(2 * cells * steps, 2 * steps, rolling)
+
+
+def test_a_run_whose_speed_cap_binds_stops_with_exit_3(tmp_path, capsys):
+    """Phi0 = 3, Phi1 = 2 deg (issue 15): the cap holds 7-11 % of the rolling cells for seconds; exit 3, 'failed'."""
+    out = tmp_path / "r"
+    rc = cli.main(["run", "--out", str(out), "--threads", "1", "--quiet", "--set", "lattice.size_cm=3.2",
+                   "--set", "material.rest_angle_deg=3", "--set", "material.stop_angle_deg=2", "--set", "run.duration_s=4"])
+    assert rc == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["failure_invariant"] == "speed cap"
+    assert "angles Phi0 = 3 and Phi1 = 2 deg" in summary["failure"] and summary["failure"] in capsys.readouterr().err

@@ -78,7 +78,8 @@ class Plan:
 
 
 FULL = Plan()
-FAST = Plan(fluxes=(0.5, 3.0), seeds=(1,), size_cm=3.0, max_duration_s=4.0, sample_every_s=0.25,
+FAST = Plan(fluxes=(0.5, 2.0),   # 3.0 is refused since issue 15 (a jet layer of 0.83 run-outs, more than 0.6)
+            seeds=(1,), size_cm=3.0, max_duration_s=4.0, sample_every_s=0.25,
             snapshot_every_s=1.0)
 
 

@@ -23,9 +23,14 @@ to ``relax_deg`` below Phi0).
 Mass leaves only where the boundary is open: on a closed boundary (``bci``, ``box``) the
 outflow is 0, and on every boundary the mass residual is exactly 0.
 
+The run-time speed-cap check of the runner (:class:`~ca_river.running.invariants.SpeedCapMonitor`)
+is applied at the same samples (``max_cap_share``: the largest share of the rolling cells held
+at the cap over a sample interval); where it stops the run, the case is ``failed`` with its
+sentence in ``message`` (the run would exit 3).
+
 A case is ``ok`` when all hold, ``wrong`` (the failing checks in ``message``) when one does
-not, ``refused`` when the scene loader refuses it (its sentence in ``message``), ``error``
-when anything else raised. ``stability.csv`` has one row per case.
+not, ``failed`` when the speed-cap check stopped it, ``refused`` when the scene loader refuses
+it (its sentence in ``message``), ``error`` when anything else raised. ``stability.csv`` has one row per case.
 """
 
 from __future__ import annotations
@@ -42,11 +47,12 @@ from ca_river.model.scene import load_scene
 from ca_river.observe import river
 from ca_river.observe.observables import footprint_radius_cm, impact_centre
 from ca_river.running.io import write_csv
-from ca_river.running.invariants import COURANT_SLACK, SLOPE_TOLERANCE_DEG, static_slope_excess
+from ca_river.running.invariants import (COURANT_SLACK, SLOPE_TOLERANCE_DEG, InvariantViolation, SpeedCapMonitor,
+                                         static_slope_excess)
 
 COLUMNS = ["case", "sets", "outcome", "message", "no_negative_layer", "min_layer_cm", "finite", "in_courant",
            "max_cells_per_step", "courant_bound_cells", "static_slope_ok", "max_slope_excess_deg",
-           "pile", "flank_deg", "flank_lo_deg", "flank_hi_deg", "flank_ok", "boundary", "outflow_cm3",
+           "max_cap_share", "pile", "no_cone_because", "flank_deg", "flank_lo_deg", "flank_hi_deg", "flank_ok", "boundary", "outflow_cm3",
            "outflow_ok", "mass_residual_cm3", "above_rest_cells_at_end", "cap_hits_per_step", "dt_ms", "steps",
            "sim_s", "wall_s"]
 
@@ -80,7 +86,10 @@ def _key_extremes() -> list[tuple]:
         _case("table 1e4 cm (refused: memory)", "lattice.size_cm=10000", base=[]),
         _case("flux 0", "source.flux_cm3_s=0"),
         _case("flux 1e-4 cm3/s", "source.flux_cm3_s=1e-4"),
-        _case("flux 100 cm3/s", "source.flux_cm3_s=100", pour=0.5),
+        _case("flux 100 cm3/s (refused: jet layer)", "source.flux_cm3_s=100", pour=0.5),
+        _case("flux 2 cm3/s, 12 cm table (a jet layer of 0.55 run-outs)", "source.flux_cm3_s=2", pour=30.0,
+              relax=3.0, base=[]),
+        _case("flux 2.3 cm3/s (refused: jet layer; 30.3 deg on the 12 cm table)", "source.flux_cm3_s=2.3"),
         _case("flux 101 cm3/s (refused: range)", "source.flux_cm3_s=101"),
         _case("drop height 0", "source.drop_height_cm=0"),
         _case("drop height 100 cm", "source.drop_height_cm=100"),
@@ -92,16 +101,21 @@ def _key_extremes() -> list[tuple]:
         _case("pour_s 0", "source.pour_s=0"),
         _case("Phi0 = 80 deg", "material.rest_angle_deg=80"),
         _case("Phi0 = 85 deg (refused: range)", "material.rest_angle_deg=85"),
-        _case("Phi0 = Phi1 = 80 deg", "material.rest_angle_deg=80", "material.stop_angle_deg=80"),
+        _case("Phi0 = Phi1 = 80 deg (flux 1.5: a pile 10 cells in radius)", "material.rest_angle_deg=80",
+              "material.stop_angle_deg=80", "source.flux_cm3_s=1.5"),
         _case("Phi0 = 3, Phi1 = 2 deg (issue 15)", "material.rest_angle_deg=3", "material.stop_angle_deg=2"),
         _case("Phi0 = 75, Phi1 = 70 deg (issue 15)", "material.rest_angle_deg=75", "material.stop_angle_deg=70"),
         _case("Phi1 = 36.49 deg (hysteresis 0.01 deg)", "material.stop_angle_deg=36.49"),
         _case("Phi1 = 1 deg (refused: top speed below the stop speed)", "material.stop_angle_deg=1"),
         _case("Phi1 > Phi0 (refused)", "material.stop_angle_deg=40"),
         _case("run-out 0.001 cm (refused: issue 15)", "material.runout_cm=0.001"),
-        _case("run-out 0.016 cm (shortest accepted)", "material.runout_cm=0.016"),
-        _case("run-out 0.05 cm", "material.runout_cm=0.05"),
-        _case("run-out 0.1 cm (one cell)", "material.runout_cm=0.1"),
+        _case("run-out 0.016 cm (refused: jet layer)", "material.runout_cm=0.016"),
+        _case("run-out 0.016 cm, flux 0.01 (shortest accepted)", "material.runout_cm=0.016", "source.flux_cm3_s=0.01",
+              "source.pour_s=4"),
+        _case("run-out 0.1 cm (refused: jet layer)", "material.runout_cm=0.1"),
+        _case("run-out 0.16 cm (shortest accepted at the default jet)", "material.runout_cm=0.16"),
+        _case("run-out 0.05 cm, jet radius 0.35 cm", "material.runout_cm=0.05", "source.jet_radius_cm=0.35"),
+        _case("run-out 0.1 cm at dx 0.05 cm", "material.runout_cm=0.1", "lattice.dx_cm=0.05"),
         _case("run-out 100 cm", "material.runout_cm=100"),
         _case("saltation 0", "material.saltation_cm=0"),
         _case("saltation 1e4 cm", "material.saltation_cm=1e4"),
@@ -109,7 +123,8 @@ def _key_extremes() -> list[tuple]:
         _case("restitution 1", "material.restitution=1"),
         _case("h_stop 0", "material.h_stop_cm=0"),
         _case("h_stop 10 cm", "material.h_stop_cm=10"),
-        _case("stop speed 0", "material.stop_speed_cm_s=0"),
+        _case("stop speed 0.1 (refused: range)", "material.stop_speed_cm_s=0.1"),
+        _case("stop speed 0.3 (smallest accepted)", "material.stop_speed_cm_s=0.3"),
         _case("stop speed 1e3 cm/s (refused)", "material.stop_speed_cm_s=1000"),
         _case("flow exponent 1", "rules.flow_exponent=1"),
         _case("erosion 0", "rules.erosion_per_s=0"),
@@ -117,7 +132,8 @@ def _key_extremes() -> list[tuple]:
         _case("thick_cm 0", "rules.thick_cm=0"),
         _case("thick_cm 10", "rules.thick_cm=10"),
         _case("inertia 0", "rules.inertia=0"),
-        _case("inertia 100", "rules.inertia=100"),
+        _case("inertia 30 (largest accepted)", "rules.inertia=30"),
+        _case("inertia 100 (refused: range)", "rules.inertia=100"),
         _case("quenched noise 0", "rules.quenched_noise_deg=0"),
         _case("quenched noise 5 deg", "rules.quenched_noise_deg=5"),
         _case("relax 0", "rules.relax_deg=0"),
@@ -143,13 +159,14 @@ def _switches_and_boundaries() -> list[tuple]:
         _case("thin layer off", "rules.thin_layer=false"),
         _case("thin friction off", "rules.thin_friction=false"),
         _case("rest_static off", "rules.rest_static=false"),
-        _case("vector gravity off", "rules.vector_gravity=false"),
+        _case("vector gravity off (6.4 cm table, 16 s)", "rules.vector_gravity=false", pour=16.0, relax=4.0,
+              base=["lattice.size_cm=6.4"]),
         _case("mirrored", "run.mirror=true"),
         _case("boundary bci (cylinder r = 1.6 cm)", "boundary.kind=bci", "boundary.radius_cm=1.6"),
         _case("boundary bci, r = 0.3 cm", "boundary.kind=bci", "boundary.radius_cm=0.3"),
         _case("boundary bci, r too big (refused)", "boundary.kind=bci", "boundary.radius_cm=2"),
         _case("boundary box", "boundary.kind=box"),
-        _case("boundary box, flux 100", "boundary.kind=box", "source.flux_cm3_s=100", pour=0.5),
+        _case("boundary box, flux 2 (filled)", "boundary.kind=box", "source.flux_cm3_s=2"),
         _case("boundary hele_shaw", *hs, base=[]),
         _case("hele_shaw, gap of one cell, wall friction 10", *hs, "boundary.gap_cm=0.1",
               "boundary.wall_friction=10", base=[]),
@@ -161,20 +178,21 @@ def _switches_and_boundaries() -> list[tuple]:
 def _pairs() -> list[tuple]:
     """Extremes of two keys at once (the stiff corners)."""
     return [
-        _case("run-out 0.016 + courant 1", "material.runout_cm=0.016", "numerics.courant=1"),
+        _case("run-out 0.16 + courant 1", "material.runout_cm=0.16", "numerics.courant=1"),
         _case("run-out 100 + courant 0.05", "material.runout_cm=100", "numerics.courant=0.05", pour=0.5, relax=0.25),
-        _case("flux 100 + jet radius 0", "source.flux_cm3_s=100", "source.jet_radius_cm=0", pour=0.5),
-        _case("flux 100 + dx 0.2", "source.flux_cm3_s=100", "lattice.dx_cm=0.2", pour=0.5),
-        _case("flux 40, 12 cm table (issue 15), 3 s", "source.flux_cm3_s=40", pour=3.0, relax=1.0, base=[]),
+        _case("flux 100 + jet radius 0 (refused: jet layer)", "source.flux_cm3_s=100", "source.jet_radius_cm=0", pour=0.5),
+        _case("flux 100 + dx 0.2 (refused: jet layer)", "source.flux_cm3_s=100", "lattice.dx_cm=0.2", pour=0.5),
+        _case("flux 40, 12 cm table (issue 15; refused: jet layer)", "source.flux_cm3_s=40", pour=3.0, relax=1.0, base=[]),
         _case("erosion 1e4 /s + relax 10 + noise 5", "rules.erosion_per_s=1e4", "rules.relax_deg=10", "rules.quenched_noise_deg=5"),
         _case("drop height 0 + restitution 0", "source.drop_height_cm=0", "material.restitution=0"),
         _case("drop height 100 + restitution 1", "source.drop_height_cm=100", "material.restitution=1"),
         _case("thick_cm 10 + h_stop 10", "rules.thick_cm=10", "material.h_stop_cm=10"),
         _case("quanta 8 + courant 1", "numerics.quanta_per_cell=8", "numerics.courant=1"),
-        _case("inertia 100 + flow exponent 1", "rules.inertia=100", "rules.flow_exponent=1"),
+        _case("inertia 30 + flow exponent 1", "rules.inertia=30", "rules.flow_exponent=1"),
         _case("Phi0 = 80 + run-out 100", "material.rest_angle_deg=80", "material.runout_cm=100", pour=1.0, relax=0.5),
         _case("Phi0 = 3, Phi1 = 2 + dx 0.2", "material.rest_angle_deg=3", "material.stop_angle_deg=2", "lattice.dx_cm=0.2"),
-        _case("stop speed 0 + h_stop 0", "material.stop_speed_cm_s=0", "material.h_stop_cm=0"),
+        _case("stop speed 0.3 + h_stop 0", "material.stop_speed_cm_s=0.3", "material.h_stop_cm=0"),
+        _case("stop speed 0.3 + courant 1", "material.stop_speed_cm_s=0.3", "numerics.courant=1"),
     ]
 
 
@@ -243,12 +261,33 @@ def _filled(eng, scene) -> bool:
     return p.quanta_to_cm3(eng.counters()[0]) > cone_cm3
 
 
+def no_cone_because(scene: dict, radius_cm: float) -> str:
+    """Why a pile of footprint radius ``radius_cm`` is not a cone about the impact point ('' where it is).
+
+    The flank is read between 0.3 and 0.8 of the radius about the impact point. Where the jet is
+    wider than 0.3 of the radius, that window lies under the jet's rain, which builds a flat layer
+    until the cone fills (issue 15: jet 1.5 cm without saltation, 1.0 deg); where the impact point
+    lies closer than 0.8 of the radius to an open table's edge, the window's rays leave the table.
+    """
+    src, half = scene["source"], scene["lattice"]["size_cm"] / 2
+    if src["jet_radius_cm"] >= 0.3 * radius_cm:
+        return f"the jet (radius {src['jet_radius_cm']:g} cm) covers the flank window (from {0.3 * radius_cm:.2g} cm)"
+    edge = half - max(abs(src["x_cm"]), abs(src["y_cm"]))
+    if scene["boundary"]["kind"] == "bcii" and edge < 0.8 * radius_cm:
+        return f"the impact point is {edge:.2g} cm from the table's edge, inside the flank window (to {0.8 * radius_cm:.2g} cm)"
+    return ""
+
+
 def _flank(eng, scene, row: dict) -> None:
-    """The pile's flank and its band (``pile`` False where no pile formed or the scene is a Hele-Shaw cell)."""
+    """The pile's flank and its band (``pile`` False where no pile formed, the scene is a Hele-Shaw cell, a
+    closed boundary is filled, or the pile is no cone about the impact point: ``no_cone_because``)."""
     p = eng.p
     static = eng.state()["static"].astype(float) * p.q_cm
     R = footprint_radius_cm(static, p.dx_cm)
     row["pile"] = bool(p.boundary != "hele_shaw" and R >= MIN_PILE_CELLS * p.dx_cm and not _filled(eng, scene))
+    if row["pile"]:
+        row["no_cone_because"] = no_cone_because(scene, R)
+        row["pile"] = not row["no_cone_because"]
     row["flank_lo_deg"], row["flank_hi_deg"] = flank_band_deg(scene)
     if row["pile"]:
         centre = impact_centre(scene, static.shape, p.dx_cm)
@@ -287,11 +326,18 @@ def run_case(name: str, sets: list[str], pour_s: float, relax_s: float, threads:
         pour = min(math.ceil(pour_s / p.dt_s), MAX_STEPS)
         total = min(pour + math.ceil(relax_s / p.dt_s), MAX_STEPS + MAX_STEPS // 2)
         p.pour_steps = min(p.pour_steps, pour)   # pour these steps (or until source.pour_s), then let the pile rest
-        done = 0
+        done, monitor = 0, SpeedCapMonitor(scene, p)
         for k in range(1, SAMPLES + 1):
             eng.advance(total * k // SAMPLES - done)
             done = total * k // SAMPLES
             _worst_invariants(eng, row)
+            mobile = eng.state()["mobile"]
+            row["max_cap_share"] = max(row.get("max_cap_share", 0.0), monitor.share(eng.speed_cap_hits(), done, mobile))
+            try:
+                monitor.check(eng.speed_cap_hits(), done, mobile)
+            except InvariantViolation as exc:      # the run stops here, as the runner's would (exit 3)
+                row["failure"] = exc.message
+                break
         _flank(eng, scene, row)
         bal = eng.mass_balance()
         _, above = max_static_slope(eng)
@@ -309,6 +355,8 @@ def run_case(name: str, sets: list[str], pour_s: float, relax_s: float, threads:
     row["outflow_ok"] = not closed or bal["outflow"] == 0
     row["wall_s"] = time.perf_counter() - t0
     _verdict(row)
+    if "failure" in row:     # stopped by the run-time check: its sentence is the answer, the checks that follow moot
+        row.update(outcome="failed", message=row.pop("failure"))
     return row
 
 

@@ -73,7 +73,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "saltation_cm": Key(0.6, float, "cm", "distance a grain saltates from the impact point before it can settle", 0.0, 1e4),
         "restitution": Key(0.35, float, "-", "share of the impact speed a grain keeps when it bounces", 0.0, 1.0),
         "h_stop_cm": Key(0.04, float, "cm", "thin-layer scale c of h_stop(s) = c (tan Phi0 - s)/(s - tan Phi1) (about two grains): a slow layer thinner than h_stop(slope) stops", 0.0, 10.0),
-        "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain)", 0.0, 1e3),
+        "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain; at least 0.3: at 0.1 and 0 the pile's flank came out at 0 and 19 deg, issue 15)", 0.3, 1e3),
     },
     "grains": {
         "two_sizes": Key(False, bool, "-", "two grain classes (issue 18): fine, the material above (d about 0.2 mm), and coarse; the rolling layer and the static surface carry their coarse quanta, with species-dependent stopping and kinetic sieving (off: one size, nothing compiled)"),
@@ -104,7 +104,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "flow_exponent": Key(2, int, "-", "the transport weights are (slope + inertia term)^p: p = 2 concentrates the flow on the steepest path (flow concentration), p = 1 is multiple-flow-direction", 1, 2),
         "erosion_per_s": Key(45.155, float, "1/s", "BCRE exchange rate for moving layers: a layer faster than stop_speed on a bed steeper than Phi1 lifts erosion_per_s * dt * m * (tan s - tan Phi1) / tan Phi1 of its bed per step of dt (at most the excess over Phi1; erosion_per_s * dt at most 1), so a river digs its bed towards Phi1; the default is 0.1 per step of the default time step (2.215 ms); 0: off", 0.0, 1e4),
         "thick_cm": Key(0.02, float, "cm", "frozen-side protection: a slow layer thicker than this settles only where its free surface is below Phi1 (rest_static and thin_layer stopping up to Phi0 apply to thinner layers only), and with rules.erosion_per_s only layers thicker than this erode; 0: off", 0.0, 10.0),
-        "inertia": Key(2.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1)", 0.0, 100.0),
+        "inertia": Key(2.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1) (at most 30: at 100 the flow ignores the pile's slopes and its flank came out at 26 deg against Phi0 = 36.5, issue 15)", 0.0, 30.0),
         "quenched_noise_deg": Key(0.5, float, "deg", "half-width of the cell-to-cell scatter of Phi0", 0.0, 5.0),
         "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),
     },
@@ -361,19 +361,99 @@ def _round_down(x: float) -> float:
     return math.floor(x / scale + 1e-9) * scale
 
 
+#: The jet's rolling layer may be at most this many run-outs thick: between the thickest layers measured
+#: right and the thinnest measured wrong (issue 15, Phi0 = 36.5 deg, band 30.5-39: flux 2 on a 12 cm
+#: table, 0.55 run-outs, flank 34.7 deg; run-out 0.15 cm on a 3.2 cm table, 0.60, 33.2 deg; flux 2.3,
+#: 0.64, 30.3 deg; flux 2.5, 0.69, 28.2 deg; flux 3, 0.83, 27.3 deg; run-out 0.1 cm, 1.1, 27.4 deg).
+MAX_JET_LAYER_RUNOUTS = 0.6
+
+
+def jet_cell_count(scene: dict) -> int:
+    """The cells the funnel's jet lands on: those within ``source.jet_radius_cm`` of the impact point (at
+    least the nearest; the footprint of ``params._make_jet``, counted on a window about the impact point).
+
+    Examples
+    --------
+    >>> jet_cell_count(resolve_scene({}))          # radius 0.15 cm on cells of 0.1 cm
+    4
+    >>> jet_cell_count(resolve_scene({"lattice": {"dx_cm": 0.05}}))
+    32
+    """
+    lat, src, bnd = scene["lattice"], scene["source"], scene["boundary"]
+    dx, n = lat["dx_cm"], round(lat["size_cm"] / lat["dx_cm"])
+    centre = (n - 1) / 2.0
+    ci, cj = centre + src["x_cm"] / dx, centre + src["y_cm"] / dx
+    radius = max(src["jet_radius_cm"] / dx, 0.5)
+    span = range(max(0, math.floor(ci - radius) - 1), min(n, math.ceil(ci + radius) + 2))
+    dists = [(math.hypot(i - ci, j - cj), i, j) for i in span
+             for j in range(max(0, math.floor(cj - radius) - 1), min(n, math.ceil(cj + radius) + 2))]
+    if bnd["kind"] == "bci":
+        r_wall = bnd["radius_cm"] / dx
+        dists = [d for d in dists if math.hypot(d[1] - centre, d[2] - centre) <= r_wall] or dists
+    nearest = min(d[0] for d in dists)
+    return sum(1 for d in dists if d[0] <= max(radius, nearest + 1e-9))
+
+
+def _check_jet_layer(scene: dict, vmax: float) -> None:
+    """Refuse a jet whose rolling layer would be thicker than the run-out (issue 15).
+
+    Under the jet a layer of thickness h moves at most vmax, so carrying the flux F off the jet's
+    cells (area A) takes h = F dx / (A vmax) (a cell sends v dt / dx of its layer a step). Where h
+    exceeds the run-out, the flank is poured by one thick flow and comes out flat.
+    """
+    mat, lat, src = scene["material"], scene["lattice"], scene["source"]
+    area = jet_cell_count(scene) * lat["dx_cm"] ** 2
+    layer = _jet_layer_cm(scene, vmax)
+    if layer <= MAX_JET_LAYER_RUNOUTS * mat["runout_cm"]:
+        return
+    most_flux = MAX_JET_LAYER_RUNOUTS * mat["runout_cm"] * area * vmax / lat["dx_cm"]
+    wider = src["jet_radius_cm"]
+    while wider < lat["size_cm"] and _jet_layer_cm(dict(scene, source=dict(src, jet_radius_cm=wider)), vmax) > \
+            MAX_JET_LAYER_RUNOUTS * mat["runout_cm"]:
+        wider = _round_up(max(wider, lat["dx_cm"] / 4) * 1.1)
+    raise SceneError(
+        f"source.flux_cm3_s = {src['flux_cm3_s']:g} lands on {area / lat['dx_cm'] ** 2:.0f} jet cells of lattice.dx_cm = "
+        f"{lat['dx_cm']:g} ({area:.3g} cm^2), so the rolling layer that carries it off at the top speed vmax = {vmax:.3g} cm/s "
+        f"(material.runout_cm = {mat['runout_cm']:g}) is about {layer:.2g} cm thick, more than {MAX_JET_LAYER_RUNOUTS:g} "
+        f"run-outs: the flank is then poured by one thick flow and comes out flat (28 deg against Phi0 = 36.5 at "
+        f"flux 2.5 on the defaults); use "
+        f"source.flux_cm3_s <= {_round_down(most_flux):g}, source.jet_radius_cm >= {wider:g} or material.runout_cm >= "
+        f"{_round_up(jet_runout_cm(scene)):g}.")
+
+
+def _jet_layer_cm(scene: dict, vmax: float) -> float:
+    """The thickness h = F dx / (A vmax) of the rolling layer that carries the jet's flux off its cells (cm)."""
+    lat = scene["lattice"]
+    return scene["source"]["flux_cm3_s"] * lat["dx_cm"] / (jet_cell_count(scene) * lat["dx_cm"] ** 2 * vmax)
+
+
+def jet_runout_cm(scene: dict) -> float:
+    """The shortest run-out whose jet layer is at most :data:`MAX_JET_LAYER_RUNOUTS` run-outs thick:
+    h = F dx / (A sqrt(2 g tan Phi1 delta_r)) <= k delta_r, so delta_r >= (F dx / (k A sqrt(2 g tan Phi1)))^(2/3)."""
+    lat, mat = scene["lattice"], scene["material"]
+    area = jet_cell_count(scene) * lat["dx_cm"] ** 2
+    root = math.sqrt(2.0 * GRAVITY_CM_S2 * math.tan(math.radians(mat["stop_angle_deg"])))
+    return (scene["source"]["flux_cm3_s"] * lat["dx_cm"] / (MAX_JET_LAYER_RUNOUTS * area * root)) ** (2.0 / 3.0)
+
+
 def _check_resolvable(scene: dict) -> None:
     """Refuse scenes the model cannot get right (issue 15): a run-out whose top speed is below the
-    stop speed, a cell far bigger than the pile the scene pours."""
+    stop speed, a jet whose rolling layer is thicker than the run-out, a cell far bigger than the pile
+    the scene pours."""
     mat, lat, src, bnd = scene["material"], scene["lattice"], scene["source"], scene["boundary"]
     mu = math.tan(math.radians(mat["stop_angle_deg"]))
     vmax = math.sqrt(2.0 * GRAVITY_CM_S2 * mu * mat["runout_cm"])
     if mat["stop_speed_cm_s"] > vmax:
         need = mat["stop_speed_cm_s"] ** 2 / (2.0 * GRAVITY_CM_S2 * mu)
+        if bnd["kind"] != "hele_shaw":
+            need = max(need, jet_runout_cm(scene))      # so that the suggested run-out passes the jet check too
         raise SceneError(
             f"material.runout_cm = {mat['runout_cm']:g} gives flowing grains a top speed of {vmax:.3g} cm/s, below "
             f"material.stop_speed_cm_s = {mat['stop_speed_cm_s']:g} (a run-out shorter than about one grain), so every "
             f"moving grain would count as stopped and the flank cannot form; use material.runout_cm >= {_round_up(need):g} "
             f"(0.4 is the default) or a smaller material.stop_speed_cm_s.")
+    if bnd["kind"] != "hele_shaw" and src["flux_cm3_s"] > 0:
+        _check_jet_layer(scene, vmax)
     salt = min(mat["restitution"] * math.sqrt(2.0 * GRAVITY_CM_S2 * src["drop_height_cm"]), vmax)
     if scene["rules"]["saltation"] and mat["saltation_cm"] > 0 and salt > 0:
         dt = scene["numerics"]["courant"] * lat["dx_cm"] / vmax

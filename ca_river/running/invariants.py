@@ -157,6 +157,63 @@ def _check_species(p, state: dict, fail) -> None:
                  np.unravel_index(k, a.shape))
 
 
+#: The speed-cap check (:class:`SpeedCapMonitor`): a run fails where the cap held more than this share of
+#: its rolling cells (cap hits per step over the rolling cells, averaged over each sample interval) ...
+CAP_SHARE_LIMIT = 0.05
+#: ... at this many consecutive samples spanning at least CAP_SPAN_S seconds of simulated time (measured,
+#: docs/model.md 'Stiff and extreme scenes (issue 15)': a pile that forms right sits below 0.01 after its
+#: first 0.5 s (0.04-0.14 while it is a few cells wide); Phi0 = 3 deg held 0.07-0.11 for 4 s).
+CAP_SAMPLES = 2
+CAP_SPAN_S = 1.0
+
+
+class SpeedCapMonitor:
+    """Stops a run whose speed cap binds in a large share of its rolling cells for a second or more.
+
+    A cap hit is a cell-step where gravity would push a layer past vmax and the cap held it: the
+    flow lost momentum the rules did not take. In a few cells by the jet that is harmless; in a
+    large share of the rolling layer for a sustained time the flow is not resolved and the flank
+    flattens. Checked at samples only: the engine counts the hits, :meth:`check` reads the count.
+    """
+
+    def __init__(self, scene: dict, p):
+        self.scene, self.p = scene, p
+        self.hits, self.step, self.streak, self.since_step = 0, 0, 0, 0
+
+    def remembered(self) -> dict:
+        """The monitor's state for a checkpoint (so a resumed run fails where an unbroken one does)."""
+        return {"cap_monitor": np.array([self.hits, self.step, self.streak, self.since_step], np.int64)}
+
+    def restore(self, ckpt: dict) -> None:
+        if "cap_monitor" in ckpt:
+            self.hits, self.step, self.streak, self.since_step = (int(v) for v in np.asarray(ckpt["cap_monitor"]))
+
+    def share(self, hits: int, step: int, mobile: np.ndarray) -> float:
+        """Cap hits per step since the last sample over the rolling cells now."""
+        return (hits - self.hits) / max(step - self.step, 1) / max(int(np.count_nonzero(np.asarray(mobile) > 0)), 1)
+
+    def check(self, hits: int, step: int, mobile: np.ndarray) -> None:
+        """Fold in the sample at ``step`` (``hits``: the engine's count so far); raise :class:`InvariantViolation`
+        when the share has been above :data:`CAP_SHARE_LIMIT` long enough."""
+        if step <= self.step:
+            return
+        share = self.share(hits, step, mobile)
+        start, self.hits, self.step = self.step, hits, step
+        if share <= CAP_SHARE_LIMIT:
+            self.streak = 0
+            return
+        if self.streak == 0:
+            self.since_step = start
+        self.streak += 1
+        dt = self.p.dt_s
+        if self.streak >= CAP_SAMPLES and (step - self.since_step) * dt >= CAP_SPAN_S:
+            raise InvariantViolation(
+                "speed cap", f"the speed cap held {share:.0%} of the rolling cells at t = {step * dt:.4g} s and more "
+                             f"than {CAP_SHARE_LIMIT:.0%} at every sample since t = {self.since_step * dt:.4g} s: the "
+                             f"flow is not resolved (held at vmax = {self.p.vmax_cm_s:.3g} cm/s) and the flank flattens; "
+                             f"likely because {'; '.join(speed_cap_causes(self.scene, self.p))}.", None, step * dt)
+
+
 #: Thresholds of :func:`speed_cap_causes` (measured, docs/model.md 'Stiff and extreme scenes (issue 15)').
 #: The flank length over which a flow at Phi0 gains vmax, delta_r tan Phi1 / (tan Phi0 - tan Phi1):
 #: 2.9 cm at the defaults (0.3 hits a step), 0.8 cm at Phi0/Phi1 = 3/2, 1.1 cm at 75/70.
@@ -169,12 +226,12 @@ SLOW_JET_CM_S = 10.0
 MIN_PILE_CELLS = 4
 
 
-def pile_radius_cm(scene: dict) -> float:
-    """The radius of the cone at Phi0 holding what the funnel pours in the run (capped at the half table)."""
+def pile_radius_cm(scene: dict, on_table: bool = True) -> float:
+    """The radius of the cone at Phi0 holding what the funnel pours in the run (``on_table``: capped at the half table)."""
     src, mat, lat = scene["source"], scene["material"], scene["lattice"]
     poured = src["flux_cm3_s"] * min(scene["run"]["duration_s"], src["pour_s"])
     radius = (3.0 * poured / (math.pi * math.tan(math.radians(mat["rest_angle_deg"])))) ** (1.0 / 3.0)
-    return min(radius, lat["size_cm"] / 2.0)
+    return min(radius, lat["size_cm"] / 2.0) if on_table else radius
 
 
 def speed_cap_causes(scene: dict, p) -> list[str]:
@@ -197,9 +254,15 @@ def speed_cap_causes(scene: dict, p) -> list[str]:
     density = src["flux_cm3_s"] / area
     if density > p.vmax_cm_s:
         causes.append(f"source.flux_cm3_s = {src['flux_cm3_s']:g} on a jet of {len(p.jet_cells)} cells "
-                      f"({area:.3g} cm^2) is {density:.3g} cm/s, more than a layer at vmax = {p.vmax_cm_s:.3g} cm/s carries away")
+                      f"({area:.3g} cm^2) is {density:.3g} cm/s, more than a layer one cell thick at vmax = "
+                      f"{p.vmax_cm_s:.3g} cm/s carries away (its layer is {density * p.dx_cm / p.vmax_cm_s:.2g} cm thick)")
     if pile_radius_cm(scene) < MIN_PILE_CELLS * lat["dx_cm"]:
         causes.append(f"lattice.dx_cm = {lat['dx_cm']:g} is coarse for a pile of radius about {pile_radius_cm(scene):.2g} cm")
+    spill = pile_radius_cm(scene, on_table=False)
+    if scene["boundary"]["kind"] == "bcii" and spill > lat["size_cm"] / 2:
+        causes.append(f"the table (lattice.size_cm = {lat['size_cm']:g}) is smaller than the pile the scene pours "
+                      f"(radius about {spill:.2g} cm at Phi0 = {mat['rest_angle_deg']:g} deg), so its flows run off the "
+                      f"table's edge, a drop the cap holds")
     if p.saltation and density < SLOW_JET_CM_S:
         causes.append(f"the saltation rule is probably in its fast state: the jet's footprint is quantised to "
                       f"{len(p.jet_cells)} cells of lattice.dx_cm = {lat['dx_cm']:g} ({area:.3g} cm^2 against "

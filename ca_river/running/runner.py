@@ -16,7 +16,7 @@ import numpy as np
 
 from ca_river import __version__
 from ca_river.errors import SceneError
-from ca_river.running.invariants import InvariantViolation, check_state
+from ca_river.running.invariants import InvariantViolation, SpeedCapMonitor, check_state
 from ca_river.running.io import atomic_write_text, write_csv, write_json, write_npz
 from ca_river.observe.segregation import snapshot_fields
 from ca_river.running.observers import Sample, observers_for
@@ -245,6 +245,7 @@ class _Run:
         self.cpu_before = 0.0
         self.arch_used = init_taichi(arch, threads)
         self.engine = Engine(params)
+        self.cap_monitor = SpeedCapMonitor(scene, params)
         self.rows: list[dict] = []
         self.step = 0
         self.observers = observers_for(scene, params)
@@ -275,7 +276,7 @@ class _Run:
                   rows=table.reshape(-1, len(self.columns)), scene_toml=np.array(self.scene_text),
                   wall_s=np.float64(self.wall_before + time.perf_counter() - self.wall0),
                   cpu_s=np.float64(self.cpu_before + time.process_time() - self.cpu0),
-                  **remembered, **{f"state_{k}": v for k, v in state.items()})
+                  **remembered, **self.cap_monitor.remembered(), **{f"state_{k}": v for k, v in state.items()})
 
     def restore(self, ckpt: dict) -> None:
         if str(ckpt["scene_toml"]) != self.scene_text:
@@ -283,6 +284,7 @@ class _Run:
         self.engine.load_state({k[6:]: v for k, v in ckpt.items() if k.startswith("state_")})
         self.engine.set_counters(int(ckpt["injected"]), int(ckpt["outflow"]))
         self.engine.set_speed_cap_hits(int(ckpt.get("speed_cap_hits", 0)))
+        self.cap_monitor.restore(ckpt)
         if self.engine.use_species:
             self.engine.set_coarse_counters(int(ckpt.get("coarse_injected", 0)), int(ckpt.get("coarse_outflow", 0)))
         self.step = int(ckpt["step"])
@@ -311,11 +313,13 @@ class _Run:
                       time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm), **snapshot_fields(p, st))
 
     def check_invariants(self, state: dict) -> None:
-        """The invariants of :mod:`ca_river.running.invariants` on this sample's state; on a violation
+        """The invariants of :mod:`ca_river.running.invariants` on this sample's state, and its speed-cap
+        check (:class:`~ca_river.running.invariants.SpeedCapMonitor`); on a violation
         the run stops at once: a checkpoint (the state to inspect), a summary marked ``"failed"``
         with the sentence, and :class:`InvariantViolation` (exit status 3)."""
         try:
             check_state(self.scene, self.params, state, self.step * self.params.dt_s, self.engine.counters())
+            self.cap_monitor.check(self.engine.speed_cap_hits(), self.step, state["mobile"])
         except InvariantViolation as violation:
             if not self.rows:
                 self.rows.append({c: float("nan") for c in self.columns})
