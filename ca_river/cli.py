@@ -31,8 +31,9 @@ EXPERIMENT_HELP = {
     "stability": ("The stability table: the model, its ablations, every boundary and each numeric key at the "
                   "ends of its range (alone and in pairs), each run briefly or refused; a column per invariant "
                   "and the pile's flank and outflow checks per case (stability.csv).",
-                  "Running time: about 40 minutes on 2 busy cores (89 cases, mostly kernel compilation); --fast "
-                  "leaves out the 8192^2 lattice. Exits 1 if any case is wrong.",
+                  "Running time: about 20-40 minutes on 2 busy cores (97 cases, mostly kernel compilation); --fast "
+                  "leaves out the 8192^2 lattice. A case is ok, refused (exit 2 in a run), failed (stopped by the "
+                  "run-time speed-cap check, exit 3) or wrong; exits 1 if any case is wrong.",
                   "ca-river experiment stability --fast", ("fast", "threads")),
     "kinematics": ("The revolving river against the paper's laws: piles at several fluxes and seeds (and one "
                    "cylinder); direction, turns after onset, omega against r and t, the mass-balance ratio, "
@@ -445,8 +446,10 @@ def _stability(args) -> int:
     check_out_dir(out, force=True)
     _check_threads(args)
     rows = run_stability(out, include_slow=not args.fast, threads=args.threads or 1)
-    bad = [r["case"] for r in rows if r["outcome"] not in ("ok", "refused")]
-    print(f"{out / 'stability.csv'}: {len(rows)} cases, {len(bad)} wrong" + (f": {', '.join(bad)}" if bad else ""))
+    bad = [r["case"] for r in rows if r["outcome"] not in ("ok", "refused", "failed")]   # failed: stopped with its sentence
+    counts = {k: sum(r["outcome"] == k for r in rows) for k in ("ok", "refused", "failed")}
+    print(f"{out / 'stability.csv'}: {len(rows)} cases, {counts['ok']} ok, {counts['refused']} refused, "
+          f"{counts['failed']} failed with their sentence, {len(bad)} wrong" + (f": {', '.join(bad)}" if bad else ""))
     return 1 if bad else 0
 
 

@@ -3,7 +3,7 @@
 The whole table (``ca-river experiment stability``, docs/stability.csv) compiles the engine
 once per case, about 25 s each on the shared 2-core machine; this runs one case of each
 kind: the model, an ablation preset, a closed boundary, a Hele-Shaw cell, a stiff corner and
-three refusals. (The table's wrong rows are listed in docs/model.md, not pinned here.)
+three refusals; and the speed-cap failure and where no cone is expected.
 """
 
 import pytest
@@ -38,3 +38,24 @@ def test_wrong_row_names_its_failed_check():
            "flank_ok": False, "flank_deg": 12.0, "outflow_ok": True, "mass_residual_cm3": 0.0}
     _verdict(row)
     assert row["outcome"] == "wrong" and "flank at 12.0 deg" in row["message"]
+
+
+def test_a_case_whose_speed_cap_binds_fails_with_its_sentence():
+    """Phi0 = 3, Phi1 = 2 deg: the run-time speed-cap check stops it (as the runner would, exit 3)."""
+    row = run_case(*BY_NAME["Phi0 = 3, Phi1 = 2 deg (issue 15)"])
+    assert row["outcome"] == "failed" and row["max_cap_share"] > 0.05
+    assert row["message"].startswith("the speed cap held") and "angles Phi0 = 3" in row["message"]
+
+
+def test_no_cone_is_expected_under_a_wide_jet_or_on_the_edge():
+    """The flank window (0.3-0.8 of the footprint radius about the impact point) must lie off the jet and on the table."""
+    from ca_river.experiments.stability import no_cone_because
+    from ca_river.model.scene import load_scene
+
+    def why(*sets, radius=1.2):
+        return no_cone_because(load_scene("bcii", ["lattice.size_cm=3.2", *sets])[0], radius)
+
+    assert why() == ""
+    assert "covers the flank window" in why("source.jet_radius_cm=1.5")
+    assert "from the table's edge" in why("source.x_cm=1.6")
+    assert why("source.x_cm=1.6", "boundary.kind=box") == ""     # a closed wall holds the pile: a cone against it

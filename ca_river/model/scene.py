@@ -59,7 +59,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "size_cm": Key(12.0, float, "cm", "side of the square lattice: the table or the cell", 0.0, 1e4, lo_open=True),
     },
     "source": {
-        "flux_cm3_s": Key(0.5, float, "cm^3/s", "volume flux F poured by the funnel", 0.0, 100.0),
+        "flux_cm3_s": Key(0.5, float, "cm^3/s", "volume flux F poured by the funnel (refused where the rolling layer that carries it off the jet, F dx / (A vmax) over the jet's cells A, is thicker than 0.6 run-outs: at most 2.1 at the defaults, issue 15)", 0.0, 100.0),
         "drop_height_cm": Key(2.0, float, "cm", "funnel exit above the pile tip; sets the impact speed", 0.0, 100.0),
         "jet_radius_cm": Key(0.15, float, "cm", "radius of the falling jet where it hits the pile", 0.0, 100.0),
         "x_cm": Key(0.0, float, "cm", "impact point, x from the lattice centre", -1e4, 1e4),
