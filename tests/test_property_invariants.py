@@ -7,7 +7,8 @@ is checked with :func:`ca_river.running.invariants.check_state` every 60 steps.
 
 The stiff corner gets its share of the draws: half the run-outs are drawn below 0.05 cm
 (where the top speed vmax nears material.stop_speed_cm_s), a third of the Courant numbers are
-1 (another third at least 0.5), a third of the stop speeds the default 4.4 cm/s, and a third
+1 (another third at least 0.5), a third of the stop speeds the default 4.4 cm/s (a third the
+smallest accepted, 0.3 cm/s since session 6, which refuses 0 and inertia above 30), and a third
 of the fluxes zero (the others log-uniform over the range or above 0.1 cm^3/s). Drawn uniformly over the ranges (the
 first version of this test), 12 examples never reached the negative rolling layer; drawn so,
 with the stop-speed floor uncapped (friction.bounded) and the run-out refusal removed, the
@@ -38,18 +39,18 @@ def scenes(draw):
     kind = draw(st.sampled_from(["bcii", "bci", "box"]))
     doc = {
         "lattice": {"dx_cm": dx, "size_cm": round(cells * dx, 6)},
-        "source": {"flux_cm3_s": draw(st.one_of(log_uniform(1e-4, 100.0), log_uniform(0.1, 100.0), st.just(0.0))),
-                   "drop_height_cm": draw(st.floats(0.0, 100.0)), "jet_radius_cm": draw(log_uniform(1e-3, 1.0))},
+        "source": {"flux_cm3_s": draw(st.one_of(log_uniform(1e-4, 100.0), log_uniform(1e-4, 0.05), st.just(0.0))),
+                   "drop_height_cm": draw(st.floats(0.0, 100.0)), "jet_radius_cm": draw(log_uniform(1e-3, 0.4))},
         "material": {"rest_angle_deg": rest, "stop_angle_deg": draw(st.floats(1.0, rest)),
                      "runout_cm": draw(st.one_of(log_uniform(1e-3, 0.05), log_uniform(0.05, 100.0))), "saltation_cm": draw(log_uniform(1e-3, 30.0)),
                      "restitution": draw(st.floats(0.0, 1.0)), "h_stop_cm": draw(log_uniform(1e-3, 10.0)),
-                     "stop_speed_cm_s": draw(st.one_of(st.just(0.0), st.just(4.4), log_uniform(0.01, 100.0)))},
+                     "stop_speed_cm_s": draw(st.one_of(st.just(0.3), st.just(4.4), log_uniform(0.3, 100.0)))},
         "boundary": {"kind": kind, "radius_cm": round(cells * dx / 2, 6)},
         "rules": {"random": draw(st.booleans()), "directional": draw(st.booleans()), "thin_layer": draw(st.booleans()),
                   "thin_friction": draw(st.booleans()), "rest_static": draw(st.booleans()),
                   "saltation": draw(st.booleans()), "vector_gravity": draw(st.booleans()),
                   "flow_exponent": draw(st.sampled_from([1, 2])), "erosion_per_s": draw(st.floats(0.0, 500.0)),
-                  "thick_cm": draw(st.sampled_from([0.0, 0.02, 1.0])), "inertia": draw(log_uniform(1e-2, 100.0)),
+                  "thick_cm": draw(st.sampled_from([0.0, 0.02, 1.0])), "inertia": draw(log_uniform(1e-2, 30.0)),
                   "quenched_noise_deg": draw(st.floats(0.0, 5.0)), "relax_deg": draw(st.floats(0.0, 10.0))},
         "numerics": {"courant": draw(st.one_of(st.just(1.0), st.floats(0.05, 1.0), st.floats(0.5, 1.0))), "quanta_per_cell": draw(st.sampled_from([8, 256, 4096])),
                      "skip_frozen": draw(st.booleans())},
