@@ -90,6 +90,8 @@ def test_small_runout_keeps_layers_non_negative(monkeypatch):
     (["source.flux_cm3_s=40"], ["source.flux_cm3_s = 40 lands on 4 jet cells", "use source.flux_cm3_s <="]),
     (["material.stop_speed_cm_s=0"], ["material.stop_speed_cm_s = 0 is out of range", "at least 0.3"]),
     (["rules.inertia=100"], ["rules.inertia = 100 is out of range", "at most 30"]),
+    (["material.rest_angle_deg=15", "material.stop_angle_deg=12"], ["material.rest_angle_deg = 15 is below 20 deg",
+                                                                    "use material.rest_angle_deg >= 20"]),
     (["material.stop_angle_deg=1"], ["material.runout_cm = 0.4", "material.stop_speed_cm_s"]),
     (["lattice.dx_cm=1.5", "run.duration_s=20"], ["lattice.dx_cm = 1.5 is too coarse", "use lattice.dx_cm <= 0.58"]),
 ])
@@ -151,7 +153,6 @@ def test_speed_cap_causes_name_the_scene():
         return " ".join(speed_cap_causes(scene, make_params(scene)))
 
     assert "source.flux_cm3_s = 1 on a jet of 4 cells" in causes("source.flux_cm3_s=1")
-    assert "angles Phi0 = 3" in causes("material.rest_angle_deg=3", "material.stop_angle_deg=2")
     assert "angles Phi0 = 75" in causes("material.rest_angle_deg=75", "material.stop_angle_deg=70")
     assert "fast state" in causes("lattice.dx_cm=0.141") and "saltation" not in causes("source.flux_cm3_s=1")
     assert "smaller than the pile" in causes("lattice.size_cm=0.8")
@@ -200,11 +201,12 @@ def test_speed_cap_check_resumes_where_it_stopped():
 
 
 def test_a_run_whose_speed_cap_binds_stops_with_exit_3(tmp_path, capsys):
-    """Phi0 = 3, Phi1 = 2 deg (issue 15): the cap holds 7-11 % of the rolling cells for seconds; exit 3, 'failed'."""
+    """Run-out 0.016 cm (vmax 4.5 cm/s) at flux 0.01: the cap holds 12 % of the rolling cells at t = 1.5 s; exit 3."""
     out = tmp_path / "r"
     rc = cli.main(["run", "--out", str(out), "--threads", "1", "--quiet", "--set", "lattice.size_cm=3.2",
-                   "--set", "material.rest_angle_deg=3", "--set", "material.stop_angle_deg=2", "--set", "run.duration_s=4"])
+                   "--set", "material.runout_cm=0.016", "--set", "source.flux_cm3_s=0.01", "--set", "run.duration_s=4"])
     assert rc == 3
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and summary["failure_invariant"] == "speed cap"
-    assert "angles Phi0 = 3 and Phi1 = 2 deg" in summary["failure"] and summary["failure"] in capsys.readouterr().err
+    assert "material.runout_cm = 0.016 is shorter than one cell" in summary["failure"]
+    assert summary["failure"] in capsys.readouterr().err

@@ -35,7 +35,7 @@ def log_uniform(lo, hi):
 def scenes(draw):
     dx = draw(st.sampled_from([0.05, 0.1, 0.2]))
     cells = draw(st.integers(16, 24))
-    rest = draw(st.floats(1.0, 80.0))
+    rest = draw(st.floats(20.0, 80.0))     # below 20 deg refused (issue 15, session 6)
     kind = draw(st.sampled_from(["bcii", "bci", "box"]))
     doc = {
         "lattice": {"dx_cm": dx, "size_cm": round(cells * dx, 6)},

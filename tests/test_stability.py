@@ -41,10 +41,10 @@ def test_wrong_row_names_its_failed_check():
 
 
 def test_a_case_whose_speed_cap_binds_fails_with_its_sentence():
-    """Phi0 = 3, Phi1 = 2 deg: the run-time speed-cap check stops it (as the runner would, exit 3)."""
-    row = run_case(*BY_NAME["Phi0 = 3, Phi1 = 2 deg (issue 15)"])
+    """The shortest run-out (0.016 cm, flux 0.01): the run-time speed-cap check stops it (as the runner would, exit 3)."""
+    row = run_case(*BY_NAME["run-out 0.016 cm, flux 0.01 (shortest accepted)"])
     assert row["outcome"] == "failed" and row["max_cap_share"] > 0.05
-    assert row["message"].startswith("the speed cap held") and "angles Phi0 = 3" in row["message"]
+    assert row["message"].startswith("the speed cap held") and "material.runout_cm = 0.016" in row["message"]
 
 
 def test_no_cone_is_expected_under_a_wide_jet_or_on_the_edge():

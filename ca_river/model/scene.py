@@ -67,7 +67,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pour_s": Key(INF, float, "s", "the funnel pours until this time (inf: the whole run)", 0.0, INF),
     },
     "material": {
-        "rest_angle_deg": Key(36.5, float, "deg", "rest angle Phi0: static ground fails above it", 1.0, 80.0),
+        "rest_angle_deg": Key(36.5, float, "deg", "rest angle Phi0: static ground fails above it (scenes below 20 deg are refused: their piles came out 2-3 deg flatter than Phi1, issue 15)", 1.0, 80.0),
         "stop_angle_deg": Key(33.0, float, "deg", "stop angle Phi1: moving grains stop below it", 1.0, 80.0),
         "runout_cm": Key(0.4, float, "cm", "run-out delta_r of flowing grains on the flat floor", 0.0, 100.0, lo_open=True),
         "saltation_cm": Key(0.6, float, "cm", "distance a grain saltates from the impact point before it can settle", 0.0, 1e4),
@@ -436,11 +436,22 @@ def jet_runout_cm(scene: dict) -> float:
     return (scene["source"]["flux_cm3_s"] * lat["dx_cm"] / (MAX_JET_LAYER_RUNOUTS * area * root)) ** (2.0 / 3.0)
 
 
+#: The lowest rest angle whose pile the model gets right (issue 15, 12 cm table, 10 cm^3, then 2 s at rest,
+#: Phi1 = Phi0 - 3 deg or so: 30/27 -> 28.8 deg, 25/22 -> 23.7, 20/17 -> 17.7; 15/12 -> 9.3, 10/8 -> 5.7,
+#: 6/5 -> 3.0, 3/2 -> -0.5: below 20 deg the flank comes out 2-3 deg under Phi1).
+MIN_REST_ANGLE_DEG = 20.0
+
+
 def _check_resolvable(scene: dict) -> None:
     """Refuse scenes the model cannot get right (issue 15): a run-out whose top speed is below the
     stop speed, a jet whose rolling layer is thicker than the run-out, a cell far bigger than the pile
     the scene pours."""
     mat, lat, src, bnd = scene["material"], scene["lattice"], scene["source"], scene["boundary"]
+    if mat["rest_angle_deg"] < MIN_REST_ANGLE_DEG:
+        raise SceneError(
+            f"material.rest_angle_deg = {mat['rest_angle_deg']:g} is below {MIN_REST_ANGLE_DEG:g} deg, where the model's "
+            f"piles come out 2-3 deg flatter than their stop angle (measured at 15, 10, 6 and 3 deg: a pile that low is "
+            f"only a few flowing layers tall); use material.rest_angle_deg >= {MIN_REST_ANGLE_DEG:g} (36.5 is the default).")
     mu = math.tan(math.radians(mat["stop_angle_deg"]))
     vmax = math.sqrt(2.0 * GRAVITY_CM_S2 * mu * mat["runout_cm"])
     if mat["stop_speed_cm_s"] > vmax:
