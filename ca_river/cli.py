@@ -31,7 +31,7 @@ EXPERIMENT_HELP = {
     "stability": ("The stability table: the model, its ablations, every boundary and each numeric key at the "
                   "ends of its range (alone and in pairs), each run briefly or refused; a column per invariant "
                   "and the pile's flank and outflow checks per case (stability.csv).",
-                  "Running time: about 20-40 minutes on 2 busy cores (97 cases, mostly kernel compilation); --fast "
+                  "Running time: about 20-40 minutes on 2 busy cores (98 cases, mostly kernel compilation; 2 minutes with the kernels cached); --fast "
                   "leaves out the 8192^2 lattice. A case is ok, refused (exit 2 in a run), failed (stopped by the "
                   "run-time speed-cap check, exit 3) or wrong; exits 1 if any case is wrong.",
                   "ca-river experiment stability --fast", ("fast", "threads")),
