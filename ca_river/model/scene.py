@@ -370,7 +370,8 @@ MAX_JET_LAYER_RUNOUTS = 0.6
 
 def jet_cell_count(scene: dict) -> int:
     """The cells the funnel's jet lands on: those within ``source.jet_radius_cm`` of the impact point (at
-    least the nearest; the footprint of ``params._make_jet``, counted on a window about the impact point).
+    least the nearest), as ``params._make_jet`` picks them, counted on a window about the impact point
+    (row by row, from each row's chord, where that window would exceed a million cells).
 
     Examples
     --------
@@ -379,19 +380,28 @@ def jet_cell_count(scene: dict) -> int:
     >>> jet_cell_count(resolve_scene({"lattice": {"dx_cm": 0.05}}))
     32
     """
+    import numpy as np
+
     lat, src, bnd = scene["lattice"], scene["source"], scene["boundary"]
     dx, n = lat["dx_cm"], round(lat["size_cm"] / lat["dx_cm"])
     centre = (n - 1) / 2.0
     ci, cj = centre + src["x_cm"] / dx, centre + src["y_cm"] / dx
     radius = max(src["jet_radius_cm"] / dx, 0.5)
-    span = range(max(0, math.floor(ci - radius) - 1), min(n, math.ceil(ci + radius) + 2))
-    dists = [(math.hypot(i - ci, j - cj), i, j) for i in span
-             for j in range(max(0, math.floor(cj - radius) - 1), min(n, math.ceil(cj + radius) + 2))]
-    if bnd["kind"] == "bci":
-        r_wall = bnd["radius_cm"] / dx
-        dists = [d for d in dists if math.hypot(d[1] - centre, d[2] - centre) <= r_wall] or dists
-    nearest = min(d[0] for d in dists)
-    return sum(1 for d in dists if d[0] <= max(radius, nearest + 1e-9))
+    wall = bnd["radius_cm"] / dx if bnd["kind"] == "bci" else math.inf
+    rows = np.arange(max(0, math.floor(ci - radius) - 1), min(n, math.ceil(ci + radius) + 2))
+    cols = np.arange(max(0, math.floor(cj - radius) - 1), min(n, math.ceil(cj + radius) + 2))
+    if rows.size * cols.size > 1_000_000:     # a wide jet: the chord of each row, clipped to the lattice
+        half = np.sqrt(np.maximum(radius ** 2 - (rows - ci) ** 2, 0.0))
+        lo, hi = np.maximum(np.ceil(cj - half), 0), np.minimum(np.floor(cj + half), n - 1)
+        if math.isfinite(wall):
+            w = np.sqrt(np.maximum(wall ** 2 - (rows - centre) ** 2, 0.0))
+            lo, hi = np.maximum(lo, np.ceil(centre - w)), np.minimum(hi, np.floor(centre + w))
+        return max(int(np.maximum(hi - lo + 1, 0).sum()), 1)
+    ii, jj = np.meshgrid(rows, cols, indexing="ij")
+    dist = np.hypot(ii - ci, jj - cj)
+    inside = dist <= max(radius, dist.min() + 1e-9)
+    inside &= np.hypot(ii - centre, jj - centre) <= wall
+    return int(inside.sum()) if inside.any() else int((dist == dist.min()).sum())
 
 
 def _check_jet_layer(scene: dict, vmax: float) -> None:
