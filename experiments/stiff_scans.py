@@ -53,7 +53,8 @@ def run(name: str, sets: list[str], pour_s: float, relax_s: float) -> dict:
     static = eng.state()["static"].astype(float) * p.q_cm
     R = footprint_radius_cm(static, p.dx_cm)
     top = np.unravel_index(np.argmax(static), static.shape)
-    summit = float(np.nanmedian(river.slope_by_azimuth(static, p.dx_cm, (float(top[0]), float(top[1])), 0.3 * R, 0.8 * R)))
+    summit = (float(np.nanmedian(river.slope_by_azimuth(static, p.dx_cm, (float(top[0]), float(top[1])), 0.3 * R, 0.8 * R)))
+              if R > 0 else None)
     return dict(case=name, vmax=p.vmax_cm_s, dt_ms=p.dt_s * 1e3, jet_cells=len(p.jet_cells), flank=row.get("flank_deg"),
                 pile=row.get("pile"), R=R, summit_flank=summit, hits_per_step=eng.speed_cap_hits() / eng.step_count,
                 series=series)
