@@ -8,8 +8,12 @@ about the impact point and about the pile's summit), the speed-cap hits per step
 jet's cells and, per sample, (time, hits per step, rolling cells, share of the rolling cells
 held at the cap). The numbers of docs/model.md, 'The 17 wrong rows, each decided'.
 
-    PYTHONPATH=. python experiments/stiff_scans.py OUT.jsonl "run-out 0.05 cm" \
-        "flux 2.5 12cm|24|3|source.flux_cm3_s=2.5"
+    PYTHONPATH=. python experiments/stiff_scans.py OUT.jsonl "run-out 0.16 cm (shortest accepted at the default jet)" \
+        "flux 2 12cm|30|3|source.flux_cm3_s=2"
+
+``--unchecked`` (first) skips ``scene._check_resolvable``, so the scenes it now refuses (a thick jet
+layer, a rest angle below 20 deg: the scans that set those bounds) run again; values outside a key's
+range (stop speed below 0.3 cm/s, inertia above 30) ran on the tree before those ranges (commit 6cafb1b).
 """
 
 import json
@@ -61,6 +65,11 @@ def run(name: str, sets: list[str], pour_s: float, relax_s: float) -> dict:
 
 
 def main(argv: list[str]) -> None:
+    if argv and argv[0] == "--unchecked":
+        import ca_river.model.scene as scene_module
+
+        scene_module._check_resolvable = lambda scene: None
+        argv = argv[1:]
     by_name = {c[0]: c for c in S.CASES}
     with open(argv[0], "a", encoding="utf-8") as fh:
         for spec in argv[1:]:
