@@ -222,6 +222,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "False")   # Taichi's banner is noise here; summary.json has its version
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command is None:            # a plain `ca-river`: the help, not an error

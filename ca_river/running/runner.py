@@ -411,6 +411,7 @@ class _Run:
             "arch": "cpu" if self.arch_used in ("x64", "arm64") else self.arch_used,
             "arch_detail": self.arch_used,
             "threads": self.threads_used(),
+            "taichi": _taichi_version(),
             "taichi_ir_optimised": _ir_optimised(),
             "seed": self.scene["run"]["seed"],
             "steps": self.step,
@@ -432,6 +433,12 @@ class _Run:
             "errors": self.error_indicators(balance),
             **{k: v for obs in self.observers for k, v in obs.summary(self.rows).items()},
         }
+
+
+def _taichi_version() -> str:
+    import taichi as ti
+
+    return ".".join(str(part) for part in ti.__version__)
 
 
 def _ir_optimised() -> bool:
