@@ -1,15 +1,17 @@
 """How far the jet's speed reaches down the small Hele-Shaw heap (issue 14, M3 with the lead).
 
-docs/model.md, "Stage 1, session 6 (continued)". With ``rules.impact_momentum`` the grains
-land at restitution sqrt(2 g H) (H = ``source.drop_height_cm``); M3 needs that speed to carry
-the flow down the heap. This runs the ``hele_shaw`` scene (12 cm, F = 0.125 cm^3/s, the given
+docs/model.md, "Stage 1, session 6 (continued)". With M3's ``rules.impact_momentum`` (measured
+negative and removed; commit bb79320 holds it) the grains land at restitution sqrt(2 g H)
+(H = ``source.drop_height_cm``); M3 needs that speed to carry the flow down the heap. This
+runs the ``hele_shaw`` scene (12 cm, F = 0.125 cm^3/s, the given
 ``--set`` keys) with the engine to ``--t0`` and then, every 0.1 s to ``--t1``, bins the rolling
 layer by its distance from the pour line down the cell: the mass-weighted mean speed (cm/s), the share of
 the rolling mass faster than vmax, and the rolling volume per cm of heap.
 
 Example::
 
-    python experiments/hele_shaw_jet.py --t0 10 --t1 15 --set rules.impact_momentum=true --set source.drop_height_cm=4
+    python experiments/hele_shaw_jet.py --t0 8 --t1 14 --set rules.deposition_per_s=13.545
+    (on commit bb79320, M3: add --set rules.impact_momentum=true --set source.drop_height_cm=4)
 """
 
 from __future__ import annotations
@@ -77,14 +79,14 @@ def measure(t0_s: float, t1_s: float, seed: int, sets: list[str]) -> dict:
 
 def _lands_moving(p) -> bool:
     """Whether the jet's grains land with a speed (saltation, or M3's ``rules.impact_momentum``
-    where the code has it: commit 4b5c1a0 holds it)."""
+    where the code has it: commit bb79320 holds it)."""
     return bool(p.saltation or getattr(p, "impact", False))
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--t0", type=float, default=10.0, help="start (s)")
-    parser.add_argument("--t1", type=float, default=15.0, help="end (s)")
+    parser.add_argument("--t0", type=float, default=8.0, help="start (s)")
+    parser.add_argument("--t1", type=float, default=14.0, help="end (s)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)

@@ -43,13 +43,6 @@ SCENES = {
                                                   "rules.deposition_side_cm=0.004"],
     "bcii_deposition_confined": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.deposition_per_s=45.155",
                                  "rules.deposition_confined=true"],
-    # terms/impact.py (research, M3): the jet lands at restitution sqrt(2 g H) past vmax
-    "hele_shaw_impact_momentum": HELE_SHAW + ["rules.impact_momentum=true", "source.drop_height_cm=16"],
-    "hele_shaw_impact_lead": HELE_SHAW + ["rules.impact_momentum=true", "source.drop_height_cm=16",
-                                          "rules.deposition_per_s=13.545", "rules.deposition_deficit=false",
-                                          "rules.deposition_confined=true", "rules.deposition_side_cm=0.008"],
-    "bcii_impact_momentum": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.impact_momentum=true",
-                             "source.drop_height_cm=4"],
     # random states only: flying layers pass vmax (on a grown heap no grain is in flight at step 400)
     "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],
     "hele_shaw_two_sizes": HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02"],
@@ -64,7 +57,7 @@ GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_fri
 RANDOM_STATE_SCENES = ["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
                        "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes_saltation",
                        "bci_two_sizes_sorted", "hele_shaw_deposition_confined",
-                       "bcii_deposition_confined", "hele_shaw_impact_momentum", "bcii_impact_momentum"]
+                       "bcii_deposition_confined"]
 
 #: The engine's scratch fields, in the order the passes write them.
 _PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),
@@ -147,8 +140,7 @@ def _random_state(p, rng):
     static = np.maximum(static, 0).astype(np.int64)
     mobile = np.where(rng.random(shape) < 0.6, rng.integers(1, 2 * per_cell, shape), 0)
     slow = rng.random(shape) < 0.35
-    fastest = p.vhard if p.impact else p.vmax       # terms/impact.py: layers past vmax, up to one cell a step
-    speed = np.where(slow, rng.integers(0, max(p.stop_speed, 1), shape), rng.integers(0, fastest, shape))
+    speed = np.where(slow, rng.integers(0, max(p.stop_speed, 1), shape), rng.integers(0, p.vmax, shape))
     angle = rng.uniform(0, 2 * np.pi, shape)
     state = {"static": static, "mobile": mobile,
              "vel_x": np.rint(speed * np.cos(angle)).astype(np.int64),

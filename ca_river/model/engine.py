@@ -53,7 +53,6 @@ from ca_river.model.terms.failure import ti_fails, ti_released
 from ca_river.model.terms.friction import ti_bounded, ti_brake, ti_brake_with
 from ca_river.model.terms.gather import ti_gather
 from ca_river.model.terms.gravity import ti_gained_speed
-from ca_river.model.terms.impact import ti_ceiling
 from ca_river.model.terms.intmath import ti_dilute, ti_isqrt
 from ca_river.model.terms.rounding import ti_fractions, ti_shares
 from ca_river.model.terms.settling import ti_deposit, ti_is_thick, ti_settles, ti_settles_at
@@ -355,11 +354,10 @@ class EngineCore:
             if total > 0:
                 surface = self.surf[i, j]
                 rest = self._rest(i, j)
-                old = _speed(vx, vy)
-                speed = ti_gained_speed(self.kp, vx, vy, old, surface, dropq)
+                speed = ti_gained_speed(self.kp, vx, vy, _speed(vx, vy), surface, dropq)
                 if not self._flying(i, j):
                     speed -= self._brake(i, j, m, rest)
-                speed, capped = ti_bounded(self.kp, speed, surface, rest, ti_ceiling(self.kp, old))
+                speed, capped = ti_bounded(self.kp, speed, surface, rest)
                 if capped:
                     self.step_cap[None] += 1   # the speed cap (the time-step limit) binds here
                 frac = ti_fractions(weight, total)

@@ -100,8 +100,6 @@ class Params:
     deposition_deficit: bool = True   # terms/deposition.py: the rate scales with (tan Phi1 - s) / tan Phi1
     deposition_confined: bool = False # terms/deposition.py: the rate applies only to layers confined sideways
     deposition_side_quanta: int = 0   # terms/deposition.py: the sideways tolerance (quanta)
-    impact: bool = False              # rules.impact_momentum: the jet's speed past vmax (terms/impact.py)
-    vhard: int = 0                    # with impact: the speed ceiling, one cell per step (VEL_ONE); 0: off
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
     serial_max_cells: int = 0         # lattices up to this many cells step serially, several steps per launch (CPU)
@@ -175,9 +173,7 @@ def make_params(scene: dict) -> Params:
     # Grains leave the flank at the speed whose Coulomb run-out on the floor is delta_r.
     vmax_cm_s = math.sqrt(2.0 * GRAVITY_CM_S2 * mu * mat["runout_cm"])
     impact = math.sqrt(2.0 * GRAVITY_CM_S2 * src["drop_height_cm"])
-    impact_on = bool(rules["impact_momentum"])
-    vhard_cm_s = vmax_cm_s / num["courant"]          # one cell per step: the Courant limit itself
-    salt_cm_s = min(mat["restitution"] * impact, vhard_cm_s if impact_on else vmax_cm_s)
+    salt_cm_s = min(mat["restitution"] * impact, vmax_cm_s)
     dt = num["courant"] * dx / vmax_cm_s
     vel_per_cm_s = dt / dx * VEL_ONE
     accel_per_tan = GRAVITY_CM_S2 * dt * dt / dx * VEL_ONE      # velocity units per step per unit tangent
@@ -200,7 +196,6 @@ def make_params(scene: dict) -> Params:
         gravity_gain=gravity_gain, friction=friction,
         inertia_slope=round(rules["inertia"] * tan_slope(phi1, qpc)),
         salt_speed=round(salt_cm_s * vel_per_cm_s), flight_steps=flight,
-        impact=impact_on, vhard=min(VEL_ONE, round(vhard_cm_s * vel_per_cm_s)) if impact_on else 0,
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"], erosion_q16=erosion_q16(rules["erosion_per_s"], dt),
         thick_quanta=round(rules["thick_cm"] / q_cm), deposition_q16=erosion_q16(rules["deposition_per_s"], dt),
@@ -253,8 +248,7 @@ def _grain_params(p: Params, scene: dict, qpc: int) -> None:
 
 
 def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float) -> None:
-    """The cells the jet lands on, equal weights, and the outward landing velocity of each
-    (with saltation or ``rules.impact_momentum``; zero otherwise)."""
+    """The cells the jet lands on, equal weights, and the outward saltation velocity of each."""
     dist = np.hypot(ii - ci, jj - cj)
     inside = dist <= max(radius_cells, dist.min() + 1e-9)
     if p.wall is not None:
@@ -265,7 +259,7 @@ def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float) -> N
     p.jet_cells = cells.astype(np.int32)
     p.jet_weights = np.full(len(cells), 1000, dtype=np.int64)
     vel = np.zeros((len(cells), 2), dtype=np.int64)
-    if p.saltation or p.impact:
+    if p.saltation:
         di = cells[:, 0] - ci
         dj = cells[:, 1] - cj
         d = np.hypot(di, dj)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from ca_river.model.params import NEIGH8, Params, seed_key
-from ca_river.model.terms import deposition, erosion, failure, friction, gather, gravity, impact, rounding, settling, source, species, transport
+from ca_river.model.terms import deposition, erosion, failure, friction, gather, gravity, rounding, settling, source, species, transport
 from ca_river.model.terms.boundaries import Masks, pad
 from ca_river.model.terms.intmath import dilute, isqrt
 from ca_river.model.terms.survey import survey
@@ -249,15 +249,14 @@ class ReferenceStepper:
         moving = (m2 > 0) & self.active
         weights, dropq, total = self._weights(h2 + m2, vx, vy)
         go = moving & (total > 0)
-        old = isqrt(vx * vx + vy * vy)
-        speed = gravity.gained_speed(p, vx, vy, old, surface, dropq)
+        speed = gravity.gained_speed(p, vx, vy, isqrt(vx * vx + vy * vy), surface, dropq)
         flying = (self.flight > 0) if self.use_flight else np.zeros(self.shape, dtype=bool)
         if coarse is None:
             loss = friction.brake(p, m2, rest, go)
         else:
             loss = friction.brake_with(p, m2, rest, go, species.h_stop(p, m2, coarse[0]))
         speed = np.where(flying, speed, speed - loss)
-        speed, capped = friction.bounded(p, speed, surface, rest, impact.ceiling(p, old))
+        speed, capped = friction.bounded(p, speed, surface, rest)
         self.total_cap += int((go & capped).sum())
         fracs = rounding.fractions(weights, np.where(go, total, 1))
         shares = rounding.shares(p, self.key, step_index, self.cells, m2 * speed, fracs, go)

@@ -5,8 +5,7 @@
 - ``Courant bound``: no layer moves faster than vmax (``numerics.courant`` cells a step,
   at most one): the time step is inside its Courant bound; the stored velocity is a
   mass-weighted mean of headings of length <= vmax, each component rounded, so
-  ``vmax + COURANT_SLACK`` velocity units is the honest bound (with ``rules.impact_momentum``
-  the ceiling is one cell a step, :mod:`ca_river.model.terms.impact`);
+  ``vmax + COURANT_SLACK`` velocity units is the honest bound;
 - ``static slope``: no static slope (16-neighbour stencil, as the failure rule measures
   it) is steeper than the cell's own Phi0 by more than :data:`SLOPE_TOLERANCE_DEG`. A
   static cell above its Phi0 fails at the next step, so while grains pour, deposit and
@@ -127,7 +126,7 @@ def check_state(scene: dict, p, state: dict, time_s: float, counters: tuple[int,
     vx, vy = np.asarray(state["vel_x"], np.int64), np.asarray(state["vel_y"], np.int64)
     speed2 = np.where(np.asarray(state["mobile"]) > 0, vx * vx + vy * vy, 0)
     k = int(np.argmax(speed2))
-    bound = min(max(p.vmax, p.vhard), VEL_ONE) + COURANT_SLACK   # vhard: rules.impact_momentum's ceiling
+    bound = min(p.vmax, VEL_ONE) + COURANT_SLACK
     if speed2.flat[k] > bound * bound:
         cells = math.sqrt(speed2.flat[k]) / VEL_ONE
         fail("Courant bound", f"a layer moves {cells:.3g} cells a step (numerics.courant = "

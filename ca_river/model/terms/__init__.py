@@ -46,7 +46,6 @@ TERMS: tuple[Term, ...] = (
     Term("erosion", 1, ("rules.erosion_per_s", "rules.thick_cm")),
     Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent")),
     Term("gravity", 2, ("rules.vector_gravity",)),
-    Term("impact", 2, ("rules.impact_momentum", "material.restitution", "source.drop_height_cm", "numerics.courant")),
     Term("friction", 2, ("rules.thin_friction", "material.h_stop_cm", "boundary.wall_friction",
                          "material.runout_cm")),
     Term("rounding", 2, ("rules.random", "run.mirror", "run.seed")),

@@ -9,8 +9,7 @@ Out of flight a layer of m quanta loses g dt mu per step, with
 - plus, in a Hele-Shaw cell with ``boundary.wall_friction`` = mu_w > 0, the glass plates'
   mu_w m / w (Taberlet et al. 2003; w = ``boundary.gap_cm``; compiled only then).
 
-The speed is then kept in [0, vmax] (with ``rules.impact_momentum``, in [0, the ceiling of
-:mod:`~.impact`]; vmax: the speed whose Coulomb run-out on the floor is
+The speed is then kept in [0, vmax] (vmax: the speed whose Coulomb run-out on the floor is
 ``material.runout_cm``; it sets the time step, and each cell-step where it binds is
 counted), and a layer whose free surface is steeper than its Phi0 rolls at least at
 ``material.stop_speed_cm_s``: no static friction holds it (gravity's excess there can be
@@ -69,20 +68,19 @@ def brake_with(p, m, rest, go, c):
 
 
 @ti.func
-def ti_bounded(p: ti.template(), speed, surface, rest, cap):
-    """(speed within [0, cap] and rolling where the surface is steeper than Phi0, capped?);
-    ``cap`` is vmax, or with ``rules.impact_momentum`` the ceiling of :mod:`~.impact`."""
-    capped = speed > cap
-    s = ti.min(ti.max(speed, ti.i64(0)), cap)
+def ti_bounded(p: ti.template(), speed, surface, rest):
+    """(speed within [0, vmax] and rolling where the surface is steeper than Phi0, capped?)."""
+    capped = speed > p.vmax[None]
+    s = ti.min(ti.max(speed, ti.i64(0)), p.vmax[None])
     floor = ti.min(p.stop_speed[None], p.vmax[None])
     if surface > rest and s < floor:
         s = floor
     return s, capped
 
 
-def bounded(p, speed, surface, rest, cap):
-    """:func:`ti_bounded` for every cell (``cap``: an array, :func:`~.impact.ceiling`)."""
-    capped = speed > cap
-    s = np.minimum(np.maximum(speed, 0), cap)
+def bounded(p, speed, surface, rest):
+    """:func:`ti_bounded` for every cell."""
+    capped = speed > p.vmax
+    s = np.minimum(np.maximum(speed, 0), p.vmax)
     floor = min(p.stop_speed, p.vmax)
     return np.where((surface > rest) & (s < floor), floor, s), capped

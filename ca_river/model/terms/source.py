@@ -5,9 +5,7 @@ The funnel delivers floor(F t / V_q) quanta by step t (F = ``source.flux_cm3_s``
 cells nearest the impact point) by exact cumulative integer weights. With saltation the
 grains bounce off radially outward at ``material.restitution`` sqrt(2 g
 ``source.drop_height_cm``) (capped at vmax) and fly ``material.saltation_cm`` before they
-may settle; the cell's velocity and flight are the mass-weighted means. With
-``rules.impact_momentum`` they land at that speed with or without saltation, capped at one
-cell per step instead (:mod:`~.impact`).
+may settle; the cell's velocity and flight are the mass-weighted means.
 """
 
 
