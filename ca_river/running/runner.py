@@ -415,6 +415,8 @@ class _Run:
             "arch": "cpu" if self.arch_used in ("x64", "arm64") else self.arch_used,
             "arch_detail": self.arch_used,
             "threads": self.threads_used(),
+            "taichi": _taichi_version(),
+            "taichi_ir_optimised": _ir_optimised(),
             "seed": self.scene["run"]["seed"],
             "steps": self.step,
             "sim_time_s": self.step * p.dt_s,
@@ -435,3 +437,15 @@ class _Run:
             "errors": self.error_indicators(balance),
             **{k: v for obs in self.observers for k, v in obs.summary(self.rows).items()},
         }
+
+
+def _taichi_version() -> str:
+    import taichi as ti
+
+    return ".".join(str(part) for part in ti.__version__)
+
+
+def _ir_optimised() -> bool:
+    from ca_river.model.engine import ir_optimised
+
+    return ir_optimised()
