@@ -59,13 +59,13 @@ def _kinematics(folder: Path) -> None:
 
 def _phase_diagram(folder: Path) -> None:
     lines = [dict(flux_cm3_s=0.5, seed=1, r1_cm=1.0, r2_cm=2.0, r3_cm=""),
-             dict(flux_cm3_s=3.0, seed=1, r1_cm="", r2_cm="", r3_cm="")]
+             dict(flux_cm3_s=2.0, seed=1, r1_cm="", r2_cm="", r3_cm="")]
     write_csv(folder / "phase_diagram.csv", phase_diagram.PHASE_COLUMNS, lines)
     runs = [dict(flux_cm3_s=f, seed=1, final_radius_cm=2.6, share_continuous=c, share_intermittent=i,
                  intermittent_share_by_radius="1-2:0.00 2-3:0.30 3-4:0.60", ring_width_cm=0.5,
                  outer_valley_slope_deg=36.9, outer_crest_slope_deg=36.0, deltas=1, delta_base_cm=0.3,
                  delta_l_cm=1.0, delta_l_predicted_cm=1.1, delta_slope_deg=33.2, run_dir="x")
-            for f, c, i in ((0.5, 0.4, 0.3), (3.0, 0.0, 0.2))]
+            for f, c, i in ((0.5, 0.4, 0.3), (2.0, 0.0, 0.2))]
     write_csv(folder / "phase_runs.csv", phase_diagram.RUN_COLUMNS, runs)
 
 
