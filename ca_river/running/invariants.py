@@ -165,6 +165,10 @@ CAP_SHARE_LIMIT = 0.05
 #: first 0.5 s (0.04-0.14 while it is a few cells wide); Phi0 = 3 deg held 0.07-0.11 for 4 s).
 CAP_SAMPLES = 2
 CAP_SPAN_S = 1.0
+#: The pour's start-up on a bare table (simulated seconds): the jet meeting the floor holds layers at the
+#: cap for a moment (the default scene: 8.3 and 4.8 hits a step in its first two quarter-seconds, none
+#: after 0.5 s), so the run's speed-cap warning counts the hits after it.
+START_UP_S = 1.0
 
 
 class SpeedCapMonitor:
@@ -179,14 +183,25 @@ class SpeedCapMonitor:
     def __init__(self, scene: dict, p):
         self.scene, self.p = scene, p
         self.hits, self.step, self.streak, self.since_step = 0, 0, 0, 0
+        self.start_hits, self.start_step = 0, -1     # the count at the first sample after START_UP_S
 
     def remembered(self) -> dict:
         """The monitor's state for a checkpoint (so a resumed run fails where an unbroken one does)."""
-        return {"cap_monitor": np.array([self.hits, self.step, self.streak, self.since_step], np.int64)}
+        return {"cap_monitor": np.array([self.hits, self.step, self.streak, self.since_step,
+                                         self.start_hits, self.start_step], np.int64)}
 
     def restore(self, ckpt: dict) -> None:
         if "cap_monitor" in ckpt:
-            self.hits, self.step, self.streak, self.since_step = (int(v) for v in np.asarray(ckpt["cap_monitor"]))
+            values = [int(v) for v in np.asarray(ckpt["cap_monitor"])]
+            self.hits, self.step, self.streak, self.since_step = values[:4]
+            if len(values) == 6:
+                self.start_hits, self.start_step = values[4:]
+
+    def rate_after_start_up(self, hits: int, step: int) -> float | None:
+        """Cap hits per step from the first sample after :data:`START_UP_S` to ``step`` (None: too early)."""
+        if self.start_step < 0 or step <= self.start_step:
+            return None
+        return (hits - self.start_hits) / (step - self.start_step)
 
     def share(self, hits: int, step: int, mobile: np.ndarray) -> float:
         """Cap hits per step since the last sample over the rolling cells now."""
@@ -197,6 +212,8 @@ class SpeedCapMonitor:
         when the share has been above :data:`CAP_SHARE_LIMIT` long enough."""
         if step <= self.step:
             return
+        if self.start_step < 0 and step * self.p.dt_s >= START_UP_S:
+            self.start_hits, self.start_step = hits, step
         share = self.share(hits, step, mobile)
         start, self.hits, self.step = self.step, hits, step
         if share <= CAP_SHARE_LIMIT:

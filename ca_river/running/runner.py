@@ -378,13 +378,15 @@ class _Run:
         - ``mass_residual_cm3``: injected - on lattice - outflow (exact integer bookkeeping: 0);
         - ``speed_cap_hits``: cell-steps where gravity would have pushed a layer past ``vmax``
           (more than ``numerics.courant`` cells a step) and the cap held it there, counted in the
-          kernel; ``speed_cap_hits_per_step`` is that per step;
+          kernel; ``speed_cap_hits_per_step`` is that per step, and
+          ``speed_cap_hits_per_step_after_start_up`` per step after the pour's first
+          :data:`~ca_river.running.invariants.START_UP_S` (None for a shorter run);
         - ``max_static_slope_deg`` and ``slope_violations``: the steepest static slope at the last
           step and how many static cells are steeper than their own Phi0 there. While the funnel
           still pours, cells above Phi0 are failing cells about to release (a few are expected);
           on a pile that has come to rest the count must be 0;
         - ``warnings``: sentences about indicators outside their normal range (the command line
-          prints them), e.g. speed-cap hits above :data:`SPEED_CAP_WARNING` per step.
+          prints them), e.g. speed-cap hits above :data:`SPEED_CAP_WARNING` per step after the start-up.
         """
         from ca_river.experiments.stability import max_static_slope
 
@@ -392,16 +394,19 @@ class _Run:
         slope_deg, above = max_static_slope(self.engine)
         hits = self.engine.speed_cap_hits()
         per_step = hits / self.step if self.step else 0.0
+        after = self.cap_monitor.rate_after_start_up(hits, self.step)
         warnings = []
-        if per_step > SPEED_CAP_WARNING:
-            from ca_river.running.invariants import speed_cap_causes
+        if after is not None and after > SPEED_CAP_WARNING:
+            from ca_river.running.invariants import START_UP_S, speed_cap_causes
 
             warnings.append(
-                f"the speed cap bound {per_step:.2f} times per step (at most about 0.3 in well-behaved runs), "
-                f"which flattens the flank, so results are suspect; likely because {'; '.join(speed_cap_causes(self.scene, p))}.")
+                f"the speed cap bound {after:.2f} times per step after the pour's first {START_UP_S:g} s (at most "
+                f"about 0.3 in well-behaved runs), which flattens the flank, so results are suspect; likely because "
+                f"{'; '.join(speed_cap_causes(self.scene, p))}.")
         return {"mass_residual_cm3": p.quanta_to_cm3(balance["residual"]),
                 "speed_cap_hits": hits,
                 "speed_cap_hits_per_step": per_step,
+                "speed_cap_hits_per_step_after_start_up": after,
                 "max_static_slope_deg": slope_deg,
                 "slope_violations": above,
                 "warnings": warnings}
