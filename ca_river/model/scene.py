@@ -59,7 +59,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "size_cm": Key(12.0, float, "cm", "side of the square lattice: the table or the cell", 0.0, 1e4, lo_open=True),
     },
     "source": {
-        "flux_cm3_s": Key(0.5, float, "cm^3/s", "volume flux F poured by the funnel", 0.0, 100.0),
+        "flux_cm3_s": Key(0.5, float, "cm^3/s", "volume flux F poured by the funnel (refused where the rolling layer that carries it off the jet, F dx / (A vmax) over the jet's cells A, is thicker than 0.6 run-outs: at most 2.1 at the defaults, issue 15)", 0.0, 100.0),
         "drop_height_cm": Key(2.0, float, "cm", "funnel exit above the pile tip; sets the impact speed", 0.0, 100.0),
         "jet_radius_cm": Key(0.15, float, "cm", "radius of the falling jet where it hits the pile", 0.0, 100.0),
         "x_cm": Key(0.0, float, "cm", "impact point, x from the lattice centre", -1e4, 1e4),
@@ -67,13 +67,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pour_s": Key(INF, float, "s", "the funnel pours until this time (inf: the whole run)", 0.0, INF),
     },
     "material": {
-        "rest_angle_deg": Key(36.5, float, "deg", "rest angle Phi0: static ground fails above it", 1.0, 80.0),
+        "rest_angle_deg": Key(36.5, float, "deg", "rest angle Phi0: static ground fails above it (scenes below 20 deg are refused: their piles came out 2-3 deg flatter than Phi1, issue 15)", 1.0, 80.0),
         "stop_angle_deg": Key(33.0, float, "deg", "stop angle Phi1: moving grains stop below it", 1.0, 80.0),
         "runout_cm": Key(0.4, float, "cm", "run-out delta_r of flowing grains on the flat floor", 0.0, 100.0, lo_open=True),
         "saltation_cm": Key(0.6, float, "cm", "distance a grain saltates from the impact point before it can settle", 0.0, 1e4),
         "restitution": Key(0.35, float, "-", "share of the impact speed a grain keeps when it bounces", 0.0, 1.0),
         "h_stop_cm": Key(0.04, float, "cm", "thin-layer scale c of h_stop(s) = c (tan Phi0 - s)/(s - tan Phi1) (about two grains): a slow layer thinner than h_stop(slope) stops", 0.0, 10.0),
-        "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain)", 0.0, 1e3),
+        "stop_speed_cm_s": Key(4.4, float, "cm/s", "grains slower than this may settle (default sqrt(g d), d = 0.2 mm: too slow to climb over the next grain; at least 0.3: at 0.1 and 0 the pile's flank came out at 0 and 19 deg, issue 15)", 0.3, 1e3),
     },
     "grains": {
         "two_sizes": Key(False, bool, "-", "two grain classes (issue 18): fine, the material above (d about 0.2 mm), and coarse; the rolling layer and the static surface carry their coarse quanta, with species-dependent stopping and kinetic sieving (off: one size, nothing compiled)"),
@@ -108,7 +108,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "deposition_deficit": Key(True, bool, "-", "research term (issue 14, with rules.deposition_per_s): true: the pond deposition rate scales with (tan Phi1 - tan s) / tan Phi1 (BCRE); false: a constant rate, deposition_per_s * dt * m per step"),
         "deposition_confined": Key(False, bool, "-", "research term (issue 14, with rules.deposition_per_s): the pond rate applies only to a layer confined sideways (both neighbours across its main axis of motion walls or no lower than its free surface less rules.deposition_side_cm); elsewhere the pond settles whole"),
         "deposition_side_cm": Key(0.0, float, "cm", "research term (issue 14, with rules.deposition_confined): how much lower a side neighbour's free surface may be and still confine the layer", 0.0, 10.0),
-        "inertia": Key(2.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1)", 0.0, 100.0),
+        "inertia": Key(2.0, float, "-", "directional memory: a layer at full speed favours its direction by inertia * tan(Phi1) (at most 30: at 100 the flow ignores the pile's slopes and its flank came out at 26 deg against Phi0 = 36.5, issue 15)", 0.0, 30.0),
         "quenched_noise_deg": Key(0.5, float, "deg", "half-width of the cell-to-cell scatter of Phi0", 0.0, 5.0),
         "relax_deg": Key(1.0, float, "deg", "a failing cell relaxes to this far below its Phi0", 0.0, 10.0),
     },
@@ -365,19 +365,120 @@ def _round_down(x: float) -> float:
     return math.floor(x / scale + 1e-9) * scale
 
 
+#: The jet's rolling layer may be at most this many run-outs thick: between the thickest layers measured
+#: right and the thinnest measured wrong (issue 15, Phi0 = 36.5 deg, band 30.5-39: flux 2 on a 12 cm
+#: table, 0.55 run-outs, flank 34.7 deg; run-out 0.15 cm on a 3.2 cm table, 0.60, 33.2 deg; flux 2.3,
+#: 0.64, 30.3 deg; flux 2.5, 0.69, 28.2 deg; flux 3, 0.83, 27.3 deg; run-out 0.1 cm, 1.1, 27.4 deg).
+MAX_JET_LAYER_RUNOUTS = 0.6
+
+
+def jet_cell_count(scene: dict) -> int:
+    """The cells the funnel's jet lands on: those within ``source.jet_radius_cm`` of the impact point (at
+    least the nearest), as ``params._make_jet`` picks them, counted on a window about the impact point
+    (row by row, from each row's chord, where that window would exceed a million cells).
+
+    Examples
+    --------
+    >>> jet_cell_count(resolve_scene({}))          # radius 0.15 cm on cells of 0.1 cm
+    4
+    >>> jet_cell_count(resolve_scene({"lattice": {"dx_cm": 0.05}}))
+    32
+    """
+    import numpy as np
+
+    lat, src, bnd = scene["lattice"], scene["source"], scene["boundary"]
+    dx, n = lat["dx_cm"], round(lat["size_cm"] / lat["dx_cm"])
+    centre = (n - 1) / 2.0
+    ci, cj = centre + src["x_cm"] / dx, centre + src["y_cm"] / dx
+    radius = max(src["jet_radius_cm"] / dx, 0.5)
+    wall = bnd["radius_cm"] / dx if bnd["kind"] == "bci" else math.inf
+    rows = np.arange(max(0, math.floor(ci - radius) - 1), min(n, math.ceil(ci + radius) + 2))
+    cols = np.arange(max(0, math.floor(cj - radius) - 1), min(n, math.ceil(cj + radius) + 2))
+    if rows.size * cols.size > 1_000_000:     # a wide jet: the chord of each row, clipped to the lattice
+        half = np.sqrt(np.maximum(radius ** 2 - (rows - ci) ** 2, 0.0))
+        lo, hi = np.maximum(np.ceil(cj - half), 0), np.minimum(np.floor(cj + half), n - 1)
+        if math.isfinite(wall):
+            w = np.sqrt(np.maximum(wall ** 2 - (rows - centre) ** 2, 0.0))
+            lo, hi = np.maximum(lo, np.ceil(centre - w)), np.minimum(hi, np.floor(centre + w))
+        return max(int(np.maximum(hi - lo + 1, 0).sum()), 1)
+    ii, jj = np.meshgrid(rows, cols, indexing="ij")
+    dist = np.hypot(ii - ci, jj - cj)
+    inside = dist <= max(radius, dist.min() + 1e-9)
+    inside &= np.hypot(ii - centre, jj - centre) <= wall
+    return int(inside.sum()) if inside.any() else int((dist == dist.min()).sum())
+
+
+def _check_jet_layer(scene: dict, vmax: float) -> None:
+    """Refuse a jet whose rolling layer would be thicker than the run-out (issue 15).
+
+    Under the jet a layer of thickness h moves at most vmax, so carrying the flux F off the jet's
+    cells (area A) takes h = F dx / (A vmax) (a cell sends v dt / dx of its layer a step). Where h
+    exceeds the run-out, the flank is poured by one thick flow and comes out flat.
+    """
+    mat, lat, src = scene["material"], scene["lattice"], scene["source"]
+    area = jet_cell_count(scene) * lat["dx_cm"] ** 2
+    layer = _jet_layer_cm(scene, vmax)
+    if layer <= MAX_JET_LAYER_RUNOUTS * mat["runout_cm"]:
+        return
+    most_flux = MAX_JET_LAYER_RUNOUTS * mat["runout_cm"] * area * vmax / lat["dx_cm"]
+    wider = src["jet_radius_cm"]
+    while wider < lat["size_cm"] and _jet_layer_cm(dict(scene, source=dict(src, jet_radius_cm=wider)), vmax) > \
+            MAX_JET_LAYER_RUNOUTS * mat["runout_cm"]:
+        wider = _round_up(max(wider, lat["dx_cm"] / 4) * 1.1)
+    raise SceneError(
+        f"source.flux_cm3_s = {src['flux_cm3_s']:g} lands on {area / lat['dx_cm'] ** 2:.0f} jet cells of lattice.dx_cm = "
+        f"{lat['dx_cm']:g} ({area:.3g} cm^2), so the rolling layer that carries it off at the top speed vmax = {vmax:.3g} cm/s "
+        f"(material.runout_cm = {mat['runout_cm']:g}) is about {layer:.2g} cm thick, more than {MAX_JET_LAYER_RUNOUTS:g} "
+        f"run-outs: the flank is then poured by one thick flow and comes out flat (28 deg against Phi0 = 36.5 at "
+        f"flux 2.5 on the defaults); use "
+        f"source.flux_cm3_s <= {_round_down(most_flux):g}, source.jet_radius_cm >= {wider:g} or material.runout_cm >= "
+        f"{_round_up(jet_runout_cm(scene)):g}.")
+
+
+def _jet_layer_cm(scene: dict, vmax: float) -> float:
+    """The thickness h = F dx / (A vmax) of the rolling layer that carries the jet's flux off its cells (cm)."""
+    lat = scene["lattice"]
+    return scene["source"]["flux_cm3_s"] * lat["dx_cm"] / (jet_cell_count(scene) * lat["dx_cm"] ** 2 * vmax)
+
+
+def jet_runout_cm(scene: dict) -> float:
+    """The shortest run-out whose jet layer is at most :data:`MAX_JET_LAYER_RUNOUTS` run-outs thick:
+    h = F dx / (A sqrt(2 g tan Phi1 delta_r)) <= k delta_r, so delta_r >= (F dx / (k A sqrt(2 g tan Phi1)))^(2/3)."""
+    lat, mat = scene["lattice"], scene["material"]
+    area = jet_cell_count(scene) * lat["dx_cm"] ** 2
+    root = math.sqrt(2.0 * GRAVITY_CM_S2 * math.tan(math.radians(mat["stop_angle_deg"])))
+    return (scene["source"]["flux_cm3_s"] * lat["dx_cm"] / (MAX_JET_LAYER_RUNOUTS * area * root)) ** (2.0 / 3.0)
+
+
+#: The lowest rest angle whose pile the model gets right (issue 15, 12 cm table, 10 cm^3, then 2 s at rest,
+#: Phi1 = Phi0 - 3 deg or so: 30/27 -> 28.8 deg, 25/22 -> 23.7, 20/17 -> 17.7; 15/12 -> 9.3, 10/8 -> 5.7,
+#: 6/5 -> 3.0, 3/2 -> -0.5: below 20 deg the flank comes out 2-3 deg under Phi1).
+MIN_REST_ANGLE_DEG = 20.0
+
+
 def _check_resolvable(scene: dict) -> None:
     """Refuse scenes the model cannot get right (issue 15): a run-out whose top speed is below the
-    stop speed, a cell far bigger than the pile the scene pours."""
+    stop speed, a jet whose rolling layer is thicker than the run-out, a cell far bigger than the pile
+    the scene pours."""
     mat, lat, src, bnd = scene["material"], scene["lattice"], scene["source"], scene["boundary"]
+    if mat["rest_angle_deg"] < MIN_REST_ANGLE_DEG:
+        raise SceneError(
+            f"material.rest_angle_deg = {mat['rest_angle_deg']:g} is below {MIN_REST_ANGLE_DEG:g} deg, where the model's "
+            f"piles come out 2-3 deg flatter than their stop angle (measured at 15, 10, 6 and 3 deg: a pile that low is "
+            f"only a few flowing layers tall); use material.rest_angle_deg >= {MIN_REST_ANGLE_DEG:g} (36.5 is the default).")
     mu = math.tan(math.radians(mat["stop_angle_deg"]))
     vmax = math.sqrt(2.0 * GRAVITY_CM_S2 * mu * mat["runout_cm"])
     if mat["stop_speed_cm_s"] > vmax:
         need = mat["stop_speed_cm_s"] ** 2 / (2.0 * GRAVITY_CM_S2 * mu)
+        if bnd["kind"] != "hele_shaw":
+            need = max(need, jet_runout_cm(scene))      # so that the suggested run-out passes the jet check too
         raise SceneError(
             f"material.runout_cm = {mat['runout_cm']:g} gives flowing grains a top speed of {vmax:.3g} cm/s, below "
             f"material.stop_speed_cm_s = {mat['stop_speed_cm_s']:g} (a run-out shorter than about one grain), so every "
             f"moving grain would count as stopped and the flank cannot form; use material.runout_cm >= {_round_up(need):g} "
             f"(0.4 is the default) or a smaller material.stop_speed_cm_s.")
+    if bnd["kind"] != "hele_shaw" and src["flux_cm3_s"] > 0:
+        _check_jet_layer(scene, vmax)
     salt = min(mat["restitution"] * math.sqrt(2.0 * GRAVITY_CM_S2 * src["drop_height_cm"]), vmax)
     if scene["rules"]["saltation"] and mat["saltation_cm"] > 0 and salt > 0:
         dt = scene["numerics"]["courant"] * lat["dx_cm"] / vmax

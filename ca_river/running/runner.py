@@ -16,7 +16,7 @@ import numpy as np
 
 from ca_river import __version__
 from ca_river.errors import SceneError
-from ca_river.running.invariants import InvariantViolation, check_state
+from ca_river.running.invariants import InvariantViolation, SpeedCapMonitor, check_state
 from ca_river.running.io import atomic_write_text, write_csv, write_json, write_npz
 from ca_river.observe.segregation import snapshot_fields
 from ca_river.running.observers import Sample, observers_for
@@ -245,6 +245,7 @@ class _Run:
         self.cpu_before = 0.0
         self.arch_used = init_taichi(arch, threads)
         self.engine = Engine(params)
+        self.cap_monitor = SpeedCapMonitor(scene, params)
         self.rows: list[dict] = []
         self.step = 0
         self.observers = observers_for(scene, params)
@@ -275,7 +276,7 @@ class _Run:
                   rows=table.reshape(-1, len(self.columns)), scene_toml=np.array(self.scene_text),
                   wall_s=np.float64(self.wall_before + time.perf_counter() - self.wall0),
                   cpu_s=np.float64(self.cpu_before + time.process_time() - self.cpu0),
-                  **remembered, **{f"state_{k}": v for k, v in state.items()})
+                  **remembered, **self.cap_monitor.remembered(), **{f"state_{k}": v for k, v in state.items()})
 
     def restore(self, ckpt: dict) -> None:
         if str(ckpt["scene_toml"]) != self.scene_text:
@@ -283,6 +284,7 @@ class _Run:
         self.engine.load_state({k[6:]: v for k, v in ckpt.items() if k.startswith("state_")})
         self.engine.set_counters(int(ckpt["injected"]), int(ckpt["outflow"]))
         self.engine.set_speed_cap_hits(int(ckpt.get("speed_cap_hits", 0)))
+        self.cap_monitor.restore(ckpt)
         if self.engine.use_species:
             self.engine.set_coarse_counters(int(ckpt.get("coarse_injected", 0)), int(ckpt.get("coarse_outflow", 0)))
         self.step = int(ckpt["step"])
@@ -311,11 +313,13 @@ class _Run:
                       time_s=np.float64(step * p.dt_s), dx_cm=np.float64(p.dx_cm), **snapshot_fields(p, st))
 
     def check_invariants(self, state: dict) -> None:
-        """The invariants of :mod:`ca_river.running.invariants` on this sample's state; on a violation
+        """The invariants of :mod:`ca_river.running.invariants` on this sample's state, and its speed-cap
+        check (:class:`~ca_river.running.invariants.SpeedCapMonitor`); on a violation
         the run stops at once: a checkpoint (the state to inspect), a summary marked ``"failed"``
         with the sentence, and :class:`InvariantViolation` (exit status 3)."""
         try:
             check_state(self.scene, self.params, state, self.step * self.params.dt_s, self.engine.counters())
+            self.cap_monitor.check(self.engine.speed_cap_hits(), self.step, state["mobile"])
         except InvariantViolation as violation:
             if not self.rows:
                 self.rows.append({c: float("nan") for c in self.columns})
@@ -374,13 +378,15 @@ class _Run:
         - ``mass_residual_cm3``: injected - on lattice - outflow (exact integer bookkeeping: 0);
         - ``speed_cap_hits``: cell-steps where gravity would have pushed a layer past ``vmax``
           (more than ``numerics.courant`` cells a step) and the cap held it there, counted in the
-          kernel; ``speed_cap_hits_per_step`` is that per step;
+          kernel; ``speed_cap_hits_per_step`` is that per step, and
+          ``speed_cap_hits_per_step_after_start_up`` per step after the pour's first
+          :data:`~ca_river.running.invariants.START_UP_S` (None for a shorter run);
         - ``max_static_slope_deg`` and ``slope_violations``: the steepest static slope at the last
           step and how many static cells are steeper than their own Phi0 there. While the funnel
           still pours, cells above Phi0 are failing cells about to release (a few are expected);
           on a pile that has come to rest the count must be 0;
         - ``warnings``: sentences about indicators outside their normal range (the command line
-          prints them), e.g. speed-cap hits above :data:`SPEED_CAP_WARNING` per step.
+          prints them), e.g. speed-cap hits above :data:`SPEED_CAP_WARNING` per step after the start-up.
         """
         from ca_river.experiments.stability import max_static_slope
 
@@ -388,16 +394,19 @@ class _Run:
         slope_deg, above = max_static_slope(self.engine)
         hits = self.engine.speed_cap_hits()
         per_step = hits / self.step if self.step else 0.0
+        after = self.cap_monitor.rate_after_start_up(hits, self.step)
         warnings = []
-        if per_step > SPEED_CAP_WARNING:
-            from ca_river.running.invariants import speed_cap_causes
+        if after is not None and after > SPEED_CAP_WARNING:
+            from ca_river.running.invariants import START_UP_S, speed_cap_causes
 
             warnings.append(
-                f"the speed cap bound {per_step:.2f} times per step (at most about 0.3 in well-behaved runs), "
-                f"which flattens the flank, so results are suspect; likely because {'; '.join(speed_cap_causes(self.scene, p))}.")
+                f"the speed cap bound {after:.2f} times per step after the pour's first {START_UP_S:g} s (at most "
+                f"about 0.3 in well-behaved runs), which flattens the flank, so results are suspect; likely because "
+                f"{'; '.join(speed_cap_causes(self.scene, p))}.")
         return {"mass_residual_cm3": p.quanta_to_cm3(balance["residual"]),
                 "speed_cap_hits": hits,
                 "speed_cap_hits_per_step": per_step,
+                "speed_cap_hits_per_step_after_start_up": after,
                 "max_static_slope_deg": slope_deg,
                 "slope_violations": above,
                 "warnings": warnings}
@@ -411,6 +420,7 @@ class _Run:
             "arch": "cpu" if self.arch_used in ("x64", "arm64") else self.arch_used,
             "arch_detail": self.arch_used,
             "threads": self.threads_used(),
+            "taichi": _taichi_version(),
             "taichi_ir_optimised": _ir_optimised(),
             "seed": self.scene["run"]["seed"],
             "steps": self.step,
@@ -432,6 +442,12 @@ class _Run:
             "errors": self.error_indicators(balance),
             **{k: v for obs in self.observers for k, v in obs.summary(self.rows).items()},
         }
+
+
+def _taichi_version() -> str:
+    import taichi as ti
+
+    return ".".join(str(part) for part in ti.__version__)
 
 
 def _ir_optimised() -> bool:
