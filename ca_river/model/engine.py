@@ -33,10 +33,11 @@ scene turns them on (``ti.static`` flags): a field for flight only with saltatio
 of Phi0 only with quenched noise, a wall mask only for a closed cylinder, the species
 fields only with two grain sizes, outflow counting only on an open boundary, the blocks'
 work list only with skipping; a term's arithmetic only when its rule key enables it.
+Kernel code reads the scene through ``kp`` (:mod:`~ca_river.model.kernel_params`): the
+flags and shapes compiled in, the rules' integer constants from fields written at run time.
 """
 
 
-import dataclasses
 
 import numpy as np
 import taichi as ti
