@@ -37,8 +37,6 @@ Kernel code reads the scene through ``kp`` (:mod:`~ca_river.model.kernel_params`
 flags and shapes compiled in, the rules' integer constants from fields written at run time.
 """
 
-
-
 import numpy as np
 import taichi as ti
 
