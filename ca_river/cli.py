@@ -65,9 +65,12 @@ EXPERIMENT_HELP = {
                     "stratification before and after x_ci (segregation.csv, segregation.png).",
                     "Running time: six 150 s heaps (one size and two coarse shares, seeds 1 and 2) on a 12 cm "
                     "cell, one thread each, about 1.5-3 minutes a heap on a busy 2-core machine; --fast: one seed, "
-                    "30 s heaps on a 6 cm cell.",
+                    "30 s heaps on a 6 cm cell. --pile: the open pile instead (the river scene on a 22 cm table, "
+                    "1000 s per pile to r of about 8.7 cm, seed 3; 15-25 minutes a pile on one thread; r1, r2, r3, "
+                    "the regime shares by radius and the coarse share against the distance from the apex, "
+                    "segregation_pile.csv, segregation_pile.png); --pile --fast: 20 s piles on a 5 cm table.",
                     "ca-river experiment segregation --shares 0.15,0.3",
-                    ("fast", "threads", "shares", "seeds", "duration_segregation")),
+                    ("fast", "threads", "shares", "seeds", "duration_segregation", "pile")),
 }
 
 #: The options the experiments share (argparse flags and keywords), by name.
@@ -95,7 +98,10 @@ EXPERIMENT_OPTIONS = {
     "shares": (("--shares",), dict(default=None, metavar="LIST",
                                    help="coarse shares of the poured sand, comma-separated (default 0.15,0.3)")),
     "duration_segregation": (("--duration",), dict(type=float, default=None, metavar="S",
-                                                   help="simulated seconds per heap (default 150)")),
+                                                   help="simulated seconds per heap (default 150) or pile "
+                                                        "(default 1000)")),
+    "pile": (("--pile",), dict(action="store_true", help="grow the open pile instead of the Hele-Shaw heap "
+                                                          "(one with one size and one per coarse share)")),
     "threads": (("--threads",), dict(type=int, default=None, metavar="N",
                                      help="CPU threads of each run (default 1, so wall times compare)")),
 }
@@ -499,6 +505,8 @@ def _segregation(args) -> int:
     shares = parse_list(args.shares, "--shares") if args.shares else (0.15, 0.3)
     if any(not 0.0 < s <= 1.0 for s in shares):
         raise SceneError(f"--shares must lie in (0, 1], not {args.shares}.")
+    if args.pile:
+        return _segregation_pile(args, shares)
     duration = args.duration if args.duration is not None else (30.0 if args.fast else 150.0)
     if duration <= 0:
         raise SceneError(f"--duration must be positive, not {duration:g}.")
@@ -511,6 +519,26 @@ def _segregation(args) -> int:
         x = f"x_ci = {x_ci:.2f} cm" if x_ci is not None and math.isfinite(x_ci) else "no transition"
         print(f"{r['case']}, seed {r['seed']}: {x}")
     print(out / "segregation.csv")
+    return 0
+
+
+def _segregation_pile(args, shares) -> int:
+    """``experiment segregation --pile``: the open pile with one size and two, per coarse share."""
+    from ca_river.experiments.segregation_pile import run_segregation_pile
+
+    duration = args.duration if args.duration is not None else (20.0 if args.fast else 1000.0)
+    if duration <= 0:
+        raise SceneError(f"--duration must be positive, not {duration:g}.")
+    out = _experiment_out(args)
+    seeds = parse_list(args.seeds, "--seeds", int) if args.seeds else (3,)
+    rows = run_segregation_pile(out, shares=shares, duration_s=duration, size_cm=5.0 if args.fast else 22.0,
+                                snapshot_every_s=1.0 if args.fast else 5.0, seeds=seeds,
+                                threads=args.threads or 1, progress=not args.fast)
+    for r in rows:
+        radii = ", ".join(f"{k} = {r[k + '_cm']:.2f} cm" if math.isfinite(r[k + "_cm"]) else f"no {k}"
+                          for k in ("r1", "r2", "r3"))
+        print(f"{r['case']}, seed {r['seed']}: r = {r['final_radius_cm']:.2f} cm, {radii}")
+    print(out / "segregation_pile.csv")
     return 0
 
 

@@ -19,7 +19,7 @@ one run per coarse share) and writes ``segregation.csv`` (one row per heap) and
   surface's composition then; erosion removes it), and its standard deviation down each
   column, for the material laid before and after t_ci.
 
-The pile (the issue's second geometry) is not run: see docs/model.md.
+The pile (the issue's second geometry): ``segregation_pile.py`` (``--pile``).
 """
 
 from __future__ import annotations
