@@ -70,7 +70,7 @@ def run_segregation_pile(out: Path, *, shares=(0.15, 0.3), duration_s: float = 1
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cases = [("single", None)] + [(f"coarse_{s:g}", float(s)) for s in shares]
-    rows, bins, profiles = [], [], []
+    runs = []
     for (case, share), seed in ((c, s) for c in cases for s in seeds):
         name = f"pile_{case}_s{seed}"
         sets = [f"run.duration_s={duration_s}", f"source.flux_cm3_s={flux}", f"lattice.size_cm={size_cm}",
@@ -81,9 +81,30 @@ def run_segregation_pile(out: Path, *, shares=(0.15, 0.3), duration_s: float = 1
         scene, _ = load_scene("river", sets)
         t0 = time.perf_counter()
         run_scene(scene, out / name, threads=threads, force=True, progress=progress)
-        row, run_bins, run_profile = measure_pile(out / name)
-        tags = dict(case=case, seed=seed, coarse_share=0.0 if share is None else share)
-        row.update(tags, wall_s=time.perf_counter() - t0, run_dir=str(out / name))
+        runs.append(dict(case=case, seed=seed, coarse_share=0.0 if share is None else share, run_dir=out / name,
+                         wall_s=time.perf_counter() - t0))
+    return tabulate_piles(out, runs)
+
+
+def tabulate_piles(out: Path, runs: list[dict]) -> list[dict]:
+    """Measure grown piles (:func:`measure_pile`) and write the experiment's tables and figure.
+
+    Parameters
+    ----------
+    out : Path
+        Folder of ``segregation_pile.csv``, ``segregation_pile_by_radius.csv``,
+        ``segregation_pile_profile.csv`` and ``segregation_pile.png``.
+    runs : list of dict
+        One per pile: ``case``, ``coarse_share``, ``seed``, ``run_dir`` and optionally ``wall_s``
+        (so piles grown by hand, e.g. with ``ca-river run river``, can be tabulated too).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, bins, profiles = [], [], []
+    for run in runs:
+        row, run_bins, run_profile = measure_pile(Path(run["run_dir"]))
+        tags = {k: run[k] for k in ("case", "coarse_share", "seed")}
+        row.update(tags, wall_s=run.get("wall_s", row["wall_s"]), run_dir=str(run["run_dir"]))
         rows.append(row)
         bins += [{**tags, **b} for b in run_bins]
         profiles += [{**tags, **p} for p in run_profile]
@@ -115,7 +136,8 @@ def measure_pile(run_dir: Path) -> tuple[dict, list[dict], list[dict]]:
     lab = np.asarray(labels)
     river = summary.get("river", {})
     row = {"final_radius_cm": float(r[-1]), "r1_cm": radii["r1"], "r2_cm": radii["r2"], "r3_cm": radii["r3"],
-           "turns_after_onset": river.get("turns_after_onset"), "net_turns": river.get("net_turns")}
+           "turns_after_onset": river.get("turns_after_onset"), "net_turns": river.get("net_turns"),
+           "wall_s": summary.get("wall_s")}
     for name in regimes.LABELS:
         row[f"{name}_share"] = float(np.mean(lab[settled] == name)) if settled.any() else math.nan
     run_bins = regimes_by_radius(r[settled], lab[settled], RADIUS_BIN_CM)
