@@ -7,7 +7,7 @@ sampled every 0.2 s (stop-up fronts need it, docs/model.md "Stop-up fronts"), an
 
 - ``segregation_pile.csv``, one row per pile: r1, r2, r3 and the regime shares of the
   classifier (``observe.regimes``, recomputed from ``timeseries.csv``), the river's turns
-  (``summary.json``), and with two sizes the static surface's coarse share on the top and
+  (``summary.json``'s reading, signed), and with two sizes the static surface's coarse share on the top and
   foot quarters of the pile (distance from the apex under a quarter of the foot radius, and
   over three quarters of it), early (the snapshots of the first third of the run) and late
   (the last third);
@@ -27,7 +27,7 @@ import numpy as np
 
 from ca_river.model.params import make_params
 from ca_river.model.scene import load_scene
-from ca_river.observe import regimes
+from ca_river.observe import regimes, river
 from ca_river.observe.segregation import distance_cm
 from ca_river.running.io import read_npz, write_csv
 from ca_river.running.rundir import RunDir
@@ -86,7 +86,7 @@ def run_segregation_pile(out: Path, *, shares=(0.15, 0.3), duration_s: float = 1
     return tabulate_piles(out, runs)
 
 
-def tabulate_piles(out: Path, runs: list[dict]) -> list[dict]:
+def tabulate_piles(out: Path, runs: list[dict], until_s: float = math.inf) -> list[dict]:
     """Measure grown piles (:func:`measure_pile`) and write the experiment's tables and figure.
 
     Parameters
@@ -97,12 +97,15 @@ def tabulate_piles(out: Path, runs: list[dict]) -> list[dict]:
     runs : list of dict
         One per pile: ``case``, ``coarse_share``, ``seed``, ``run_dir`` and optionally ``wall_s``
         (so piles grown by hand, e.g. with ``ca-river run river``, can be tabulated too).
+    until_s : float
+        Measure each pile only up to this time (s): piles grown for different times compared
+        over the same radii.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows, bins, profiles = [], [], []
     for run in runs:
-        row, run_bins, run_profile = measure_pile(Path(run["run_dir"]))
+        row, run_bins, run_profile = measure_pile(Path(run["run_dir"]), until_s)
         tags = {k: run[k] for k in ("case", "coarse_share", "seed")}
         row.update(tags, wall_s=run.get("wall_s", row["wall_s"]), run_dir=str(run["run_dir"]))
         rows.append(row)
@@ -120,23 +123,30 @@ def _cell(value):
     return "" if value is None or (isinstance(value, float) and not math.isfinite(value)) else value
 
 
-def measure_pile(run_dir: Path) -> tuple[dict, list[dict], list[dict]]:
+def measure_pile(run_dir: Path, until_s: float = math.inf) -> tuple[dict, list[dict], list[dict]]:
     """The table's row of one grown pile, its regime shares by radius bin and its share profile.
 
-    Works on any finished pile run folder (``observe.river`` on): the two-size columns are
-    NaN and the profile empty for a single-size run.
+    Works on any finished pile run folder (``observe.river`` on), read up to ``until_s``: the
+    two-size columns are NaN and the profile empty for a single-size run. The turns are
+    ``summary.json``'s reading (:func:`ca_river.observe.river.turns_after_onset`), signed, of
+    the samples read.
     """
     rd = RunDir(run_dir)
-    scene, ts, summary = rd.scene(), rd.timeseries(), rd.summary()
+    scene, summary = rd.scene(), rd.summary()
+    series = rd.timeseries()
+    ts = {k: v[series["time_s"] <= until_s] for k, v in series.items()}
     labels, _ = regimes.label_history(ts, scene)
     t, r = np.asarray(ts["time_s"], float), np.asarray(ts["radius_cm"], float)
     window = scene["observe"]["river_window_s"] / 2
     radii = regimes.transition_radii(t, r, labels, window_s=window)
     settled = t - t[0] >= window                     # the first window has no settled label
     lab = np.asarray(labels)
-    river = summary.get("river", {})
+    turns = river.turns_after_onset(t, r, ts["river_azimuth_deg"], labels)
+    azimuth = np.asarray(ts["river_azimuth_deg"], float)
+    azimuth = azimuth[np.isfinite(azimuth)]
     row = {"final_radius_cm": float(r[-1]), "r1_cm": radii["r1"], "r2_cm": radii["r2"], "r3_cm": radii["r3"],
-           "turns_after_onset": river.get("turns_after_onset"), "net_turns": river.get("net_turns"),
+           "turns_after_onset": turns["signed_turns_after_onset"],
+           "net_turns": float(azimuth[-1] - azimuth[0]) / 360.0 if azimuth.size > 1 else 0.0,
            "wall_s": summary.get("wall_s")}
     for name in regimes.LABELS:
         row[f"{name}_share"] = float(np.mean(lab[settled] == name)) if settled.any() else math.nan
@@ -146,7 +156,7 @@ def measure_pile(run_dir: Path) -> tuple[dict, list[dict], list[dict]]:
     if "coarse_surface_share" in ts:
         late_samples = t >= t[-1] * 2 / 3
         row["surface_share_late"] = float(np.nanmean(np.asarray(ts["coarse_surface_share"], float)[late_samples]))
-    run_profile, quarters = share_profiles(rd, scene, t, r)
+    run_profile, quarters = share_profiles(rd, scene, t, r, until_s)
     row.update(quarters)
     return row, run_bins, run_profile
 
@@ -181,12 +191,13 @@ def regimes_by_radius(radius_cm, labels, bin_cm: float) -> list[dict]:
 PROFILE_COLUMNS = ["d_over_radius", "share_early", "share_late"]
 
 
-def share_profiles(rd: RunDir, scene: dict, time_s, radius_cm) -> tuple[list[dict], dict]:
+def share_profiles(rd: RunDir, scene: dict, time_s, radius_cm, until_s: float = math.inf) -> tuple[list[dict], dict]:
     """The static surface's coarse share against the distance from the apex over the foot radius.
 
     Each snapshot's share in bins of d / R (R the foot radius at that time, from the time
     series) is the bin's coarse quanta over its active quanta; ``early`` averages the
-    snapshots of the run's first third (after t = 0), ``late`` those of its last third.
+    snapshots of the first third of ``time_s`` (after t = 0), ``late`` those of its last third
+    (snapshots after ``until_s`` are left out).
     Returns the profile rows and the top (d < R/4) and foot (d > 3R/4) quarters' shares.
     """
     p = make_params(scene)
@@ -198,7 +209,7 @@ def share_profiles(rd: RunDir, scene: dict, time_s, radius_cm) -> tuple[list[dic
     for path in rd.snapshots():
         snap = read_npz(path)
         t = float(snap["time_s"])
-        group = "early" if 0 < t <= span / 3 else "late" if t >= span * 2 / 3 else None
+        group = "early" if 0 < t <= span / 3 else "late" if span * 2 / 3 <= t <= until_s else None
         radius = float(np.interp(t, time_s, radius_cm))
         if group is None or radius <= 0:
             continue
