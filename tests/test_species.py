@@ -123,3 +123,31 @@ def test_a_resumed_two_size_run_keeps_the_coarse_balance(tmp_path):
     done = resumed.execute()
     assert done["mass"]["quanta"] == whole["mass"]["quanta"]
     assert done["mass"]["quanta"]["coarse_residual"] == 0 and done["mass"]["quanta"]["coarse_injected"] > 0
+
+
+def test_a_pile_frame_colours_the_surface_by_its_coarse_share(tmp_path):
+    # the top view of a two-size pile is tinted by the static surface's coarse share (a coarse
+    # ring at the foot, fine above it, nothing off the pile), and the frame draws with it
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ca_river.running.render import _species_top, render_frame
+
+    n, dx = 60, 0.1
+    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    r = np.hypot(ii - (n - 1) / 2, jj - (n - 1) / 2) * dx
+    static = np.clip(2.5 - r, 0.0, None).astype(np.float32)
+    active = np.where(static > 0, 0.02, 0.0).astype(np.float32)
+    coarse = np.where(r > 2.0, active, 0.0).astype(np.float32)        # coarse only near the foot
+    snap = dict(static_cm=static, mobile_cm=np.zeros_like(static), time_s=1.0, dx_cm=dx,
+                active_cm=active, active_coarse_cm=coarse)
+    fig, ax = plt.subplots()
+    _species_top(ax, snap, [-3, 3, -3, 3])
+    share = ax.images[-1].get_array().T                                # imshow draws the transpose
+    plt.close(fig)
+    assert share.mask[static == 0].all() and not share.mask[static > 0].any()
+    assert np.allclose(share[(r > 2.0) & (static > 0)], 1.0) and np.allclose(share[r < 2.0], 0.0)
+    render_frame(snap, tmp_path / "two.png")
+    assert (tmp_path / "two.png").stat().st_size > 10_000

@@ -45,6 +45,18 @@ def _species_surface(ax, snapshot: dict, x: np.ndarray, surface_cm: np.ndarray) 
     ax.figure.colorbar(points, ax=ax, fraction=0.03, pad=0.01, label="surface coarse share")
 
 
+def _species_top(ax, snapshot: dict, extent: list) -> None:
+    """With two grain sizes: the shaded top view tinted by the static surface's coarse share."""
+    if "active_coarse_cm" not in snapshot:
+        return
+    active = snapshot["active_cm"].astype(float)
+    share = np.ma.masked_where(active <= 0, snapshot["active_coarse_cm"] / np.where(active > 0, active, 1.0))
+    tint = ax.imshow(share.T, cmap="copper_r", origin="lower", extent=extent, vmin=0.0, vmax=1.0, alpha=0.45)
+    bar = ax.figure.colorbar(tint, ax=ax, orientation="horizontal", fraction=0.035, pad=0.13)
+    bar.set_label("static surface: coarse share", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
+
+
 def render_frame(snapshot: dict, path: Path, height_max_cm: float | None = None,
                  mobile_max_cm: float | None = None) -> None:
     """Draw one snapshot (``static_cm``, ``mobile_cm``, ``time_s``, ``dx_cm``) to a PNG.
@@ -88,6 +100,7 @@ def render_frame(snapshot: dict, path: Path, height_max_cm: float | None = None,
     extent = [-(n_j * dx) / 2, (n_j * dx) / 2, -(n_i * dx) / 2, (n_i * dx) / 2]
     fig, (top, side) = plt.subplots(2, 1, figsize=(5, 6.4), gridspec_kw={"height_ratios": [3.2, 1]})
     top.imshow(hillshade(static + mobile, dx).T, cmap="gray", origin="lower", extent=extent, vmin=0, vmax=1)
+    _species_top(top, snapshot, extent)
     flowing = np.ma.masked_less_equal(mobile, FLOWING_CM).T
     # a square-root scale: the jet's impact is far thicker than the river, which would all be yellow
     im = top.imshow(flowing, cmap="autumn_r", origin="lower", extent=extent, alpha=0.85,
@@ -102,6 +115,9 @@ def render_frame(snapshot: dict, path: Path, height_max_cm: float | None = None,
     mid = n_j // 2
     side.fill_between(x, 0, static[:, mid], color="tan", lw=0)
     side.fill_between(x, static[:, mid], static[:, mid] + mobile[:, mid], color="orangered", lw=0)
+    if "active_coarse_cm" in snapshot:
+        _species_surface(side, {k: np.asarray(snapshot[k])[:, mid:mid + 1] for k in ("active_cm", "active_coarse_cm")},
+                         x, static[:, mid])
     side.set_xlim(x[0], x[-1])
     side.set_ylim(0, top_h)
     side.set_xlabel("x (cm), section through the centre")
