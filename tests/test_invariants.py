@@ -174,19 +174,29 @@ def _monitor(*sets):
 
 
 def test_speed_cap_check_needs_a_sustained_share():
-    """More than 5 % of the rolling cells held at the cap at 2 samples over >= 1 s fails; a transient does not."""
+    """More than 10 % of the rolling cells held at the cap at 2 samples over >= 1 s, and on average, fails;
+    a transient does not, nor a sustained 6 % (the river scene's early burst at F = 0.25)."""
     mon, p = _monitor()
     rolling = np.zeros((p.nx, p.ny), np.int32)
     rolling[:10, :10] = 1                                   # 100 rolling cells
     steps = int(0.6 / p.dt_s)                               # samples 0.6 s apart
-    mon.check(10 * steps, steps, rolling)                   # 10 % once: a transient
-    mon.check(10 * steps, 2 * steps, rolling)               # 0 %: the streak ends
-    mon.check(10 * steps + 6 * steps, 3 * steps, rolling)   # 6 %
+    hits = [0]
+
+    def sample(k, per_step):
+        hits[0] += per_step * steps
+        mon.check(hits[0], k * steps, rolling)
+
+    sample(1, 20)                                           # 20 % once: a transient
+    sample(2, 0)                                            # 0 %: the streak ends
+    for k in range(3, 7):                                   # 6 % for 2.4 s: below the limit
+        sample(k, 6)
+    sample(7, 12)                                           # 12 % ...
     with pytest.raises(InvariantViolation) as exc:
-        mon.check(10 * steps + 12 * steps, 4 * steps, rolling)   # 6 % again, 1.2 s since the streak began
+        sample(8, 12)                                       # ... again, 1.2 s since the streak began
     assert exc.value.invariant == "speed cap"
     msg = str(exc.value)
-    assert "the speed cap held 6% of the rolling cells" in msg and "likely because" in msg and msg.count(". ") == 0
+    assert "the speed cap held 12% of the rolling cells on average" in msg and "likely because" in msg
+    assert msg.count(". ") == 0
 
 
 def test_speed_cap_check_resumes_where_it_stopped():

@@ -158,11 +158,13 @@ def _check_species(p, state: dict, fail) -> None:
 
 
 #: The speed-cap check (:class:`SpeedCapMonitor`): a run fails where the cap held more than this share of
-#: its rolling cells (cap hits per step over the rolling cells, averaged over each sample interval) ...
-CAP_SHARE_LIMIT = 0.05
-#: ... at this many consecutive samples spanning at least CAP_SPAN_S seconds of simulated time (measured,
-#: docs/model.md 'Stiff and extreme scenes (issue 15)': a pile that forms right sits below 0.01 after its
-#: first 0.5 s (0.04-0.14 while it is a few cells wide); Phi0 = 3 deg held 0.07-0.11 for 4 s).
+#: its rolling cells (cap hits per step over the rolling cells) at this many consecutive samples spanning
+#: at least CAP_SPAN_S seconds of simulated time, and on average over them (their hits per step over
+#: their mean rolling cells). Measured (docs/model.md 'Stiff and extreme scenes (issue 15)'): a pile that
+#: forms right sits below 0.01 after its first 0.5 s (0.04-0.14 while it is a few cells wide); the 8-cell
+#: table and run-out 0.016 cm hold 0.12-0.13 from the start; the `river` scene at F = 0.25 cm^3/s, a right
+#: pile, holds 0.06 on average from 3.0 to 4.2 s while its pile is 1 cm wide (session 6: 0.05 failed it).
+CAP_SHARE_LIMIT = 0.10
 CAP_SAMPLES = 2
 CAP_SPAN_S = 1.0
 #: The pour's start-up on a bare table (simulated seconds): the jet meeting the floor holds layers at the
@@ -180,22 +182,23 @@ class SpeedCapMonitor:
     flattens. Checked at samples only: the engine counts the hits, :meth:`check` reads the count.
     """
 
+    #: The monitor's state, in the order a checkpoint keeps it.
+    STATE = ("hits", "step", "streak", "since_step", "start_hits", "start_step", "since_hits", "rolling_sum")
+
     def __init__(self, scene: dict, p):
         self.scene, self.p = scene, p
         self.hits, self.step, self.streak, self.since_step = 0, 0, 0, 0
         self.start_hits, self.start_step = 0, -1     # the count at the first sample after START_UP_S
+        self.since_hits, self.rolling_sum = 0, 0     # the streak's first count, and its samples' rolling cells
 
     def remembered(self) -> dict:
         """The monitor's state for a checkpoint (so a resumed run fails where an unbroken one does)."""
-        return {"cap_monitor": np.array([self.hits, self.step, self.streak, self.since_step,
-                                         self.start_hits, self.start_step], np.int64)}
+        return {"cap_monitor": np.array([getattr(self, name) for name in self.STATE], np.int64)}
 
     def restore(self, ckpt: dict) -> None:
         if "cap_monitor" in ckpt:
-            values = [int(v) for v in np.asarray(ckpt["cap_monitor"])]
-            self.hits, self.step, self.streak, self.since_step = values[:4]
-            if len(values) == 6:
-                self.start_hits, self.start_step = values[4:]
+            for name, value in zip(self.STATE, np.asarray(ckpt["cap_monitor"])):
+                setattr(self, name, int(value))
 
     def rate_after_start_up(self, hits: int, step: int) -> float | None:
         """Cap hits per step from the first sample after :data:`START_UP_S` to ``step`` (None: too early)."""
@@ -205,30 +208,38 @@ class SpeedCapMonitor:
 
     def share(self, hits: int, step: int, mobile: np.ndarray) -> float:
         """Cap hits per step since the last sample over the rolling cells now."""
-        return (hits - self.hits) / max(step - self.step, 1) / max(int(np.count_nonzero(np.asarray(mobile) > 0)), 1)
+        return (hits - self.hits) / max(step - self.step, 1) / _rolling_cells(mobile)
 
     def check(self, hits: int, step: int, mobile: np.ndarray) -> None:
         """Fold in the sample at ``step`` (``hits``: the engine's count so far); raise :class:`InvariantViolation`
-        when the share has been above :data:`CAP_SHARE_LIMIT` long enough."""
+        when the share has been above :data:`CAP_SHARE_LIMIT` long enough, sample by sample and on average."""
         if step <= self.step:
             return
         if self.start_step < 0 and step * self.p.dt_s >= START_UP_S:
             self.start_hits, self.start_step = hits, step
+        rolling = _rolling_cells(mobile)
         share = self.share(hits, step, mobile)
-        start, self.hits, self.step = self.step, hits, step
         if share <= CAP_SHARE_LIMIT:
-            self.streak = 0
+            self.streak, self.hits, self.step = 0, hits, step
             return
         if self.streak == 0:
-            self.since_step = start
+            self.since_step, self.since_hits, self.rolling_sum = self.step, self.hits, 0
         self.streak += 1
+        self.rolling_sum += rolling
+        self.hits, self.step = hits, step
         dt = self.p.dt_s
-        if self.streak >= CAP_SAMPLES and (step - self.since_step) * dt >= CAP_SPAN_S:
+        mean = (hits - self.since_hits) / (step - self.since_step) / (self.rolling_sum / self.streak)
+        if self.streak >= CAP_SAMPLES and (step - self.since_step) * dt >= CAP_SPAN_S and mean > CAP_SHARE_LIMIT:
             raise InvariantViolation(
-                "speed cap", f"the speed cap held {share:.0%} of the rolling cells at t = {step * dt:.4g} s and more "
-                             f"than {CAP_SHARE_LIMIT:.0%} at every sample since t = {self.since_step * dt:.4g} s: the "
-                             f"flow is not resolved (held at vmax = {self.p.vmax_cm_s:.3g} cm/s) and the flank flattens; "
-                             f"likely because {'; '.join(speed_cap_causes(self.scene, self.p))}.", None, step * dt)
+                "speed cap", f"the speed cap held {mean:.0%} of the rolling cells on average from t = "
+                             f"{self.since_step * dt:.4g} s to {step * dt:.4g} s (more than {CAP_SHARE_LIMIT:.0%} at every "
+                             f"sample): the flow is not resolved (held at vmax = {self.p.vmax_cm_s:.3g} cm/s) and the "
+                             f"flank flattens; likely because {'; '.join(speed_cap_causes(self.scene, self.p))}.",
+                None, step * dt)
+
+
+def _rolling_cells(mobile: np.ndarray) -> int:
+    return max(int(np.count_nonzero(np.asarray(mobile) > 0)), 1)
 
 
 #: Thresholds of :func:`speed_cap_causes` (measured, docs/model.md 'Stiff and extreme scenes (issue 15)').
