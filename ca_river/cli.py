@@ -89,7 +89,7 @@ EXPERIMENT_OPTIONS = {
                                              help="fluxes F in cm^3/s, comma-separated (default 0.125,0.25,0.5)")),
     "gaps": (("--gaps",), dict(default=None, metavar="LIST",
                                help="plate gaps w in cm, comma-separated (default 0.4,0.8,1.2)")),
-    "seeds": (("--seeds",), dict(default=None, metavar="LIST", help="seeds, comma-separated (default 1,2)")),
+    "seeds": (("--seeds",), dict(default=None, metavar="LIST", help="seeds, comma-separated (default 1,2; segregation --pile: 3)")),
     "duration_kinematics": (("--duration",), dict(type=float, default=None, metavar="S",
                                                   help="simulated seconds per pile (default 200)")),
     "duration_hele_shaw": (("--duration",), dict(type=float, default=None, metavar="S",
