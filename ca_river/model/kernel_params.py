@@ -35,6 +35,14 @@ HOST_ONLY = frozenset({"seed", "mirror", "dx_cm", "q_cm", "dt_s", "quanta_volume
                        "pour_steps", "vmax_cm_s", "salt_speed_cm_s", "salt_speed"})
 
 
+def _kernel_scalars(p: Params):
+    """(name, value) of every scalar of ``p`` the kernels see, compiled or run time (not host only)."""
+    for f in dataclasses.fields(p):
+        value = getattr(p, f.name)
+        if f.name not in HOST_ONLY and not isinstance(value, np.ndarray):
+            yield f.name, value
+
+
 def compile_key(p: Params) -> tuple:
     """Everything of ``p`` that the kernels compile in: the flags, the shapes, which host arrays
     exist, and which run-time constants are non-zero. Two scenes of one key run on one core.
@@ -47,12 +55,7 @@ def compile_key(p: Params) -> tuple:
     >>> compile_key(steep) == compile_key(gentle)
     True
     """
-    scalars = []
-    for f in dataclasses.fields(p):
-        value = getattr(p, f.name)
-        if f.name in HOST_ONLY or isinstance(value, np.ndarray):
-            continue
-        scalars.append((f.name, value != 0) if f.name in RUN_TIME else (f.name, value))
+    scalars = [(name, value != 0) if name in RUN_TIME else (name, value) for name, value in _kernel_scalars(p)]
     return tuple(scalars) + (("jet_cells", len(p.jet_cells)), ("jet_weight_total", p.jet_weight_total))
 
 
@@ -70,15 +73,14 @@ class KernelParams:
 
     def __init__(self, params: Params, builder):
         self._nonzero = {}
-        for f in dataclasses.fields(params):
-            value = getattr(params, f.name)
-            if f.name in RUN_TIME:
+        for name, value in _kernel_scalars(params):
+            if name in RUN_TIME:
                 field = ti.field(ti.i64)
                 builder.place(field)
-                setattr(self, f.name, field)
-                self._nonzero[f.name] = value != 0
-            elif f.name not in HOST_ONLY and not isinstance(value, np.ndarray):
-                setattr(self, f.name, value)
+                setattr(self, name, field)
+                self._nonzero[name] = value != 0
+            else:
+                setattr(self, name, value)
         self.jet_weight_total = params.jet_weight_total
 
     def on(self, name: str) -> bool:

@@ -208,7 +208,10 @@ class SpeedCapMonitor:
 
     def share(self, hits: int, step: int, mobile: np.ndarray) -> float:
         """Cap hits per step since the last sample over the rolling cells now."""
-        return (hits - self.hits) / max(step - self.step, 1) / _rolling_cells(mobile)
+        return self._share(hits, step, _rolling_cells(mobile))
+
+    def _share(self, hits: int, step: int, rolling: int) -> float:
+        return (hits - self.hits) / max(step - self.step, 1) / rolling
 
     def check(self, hits: int, step: int, mobile: np.ndarray) -> None:
         """Fold in the sample at ``step`` (``hits``: the engine's count so far); raise :class:`InvariantViolation`
@@ -218,7 +221,7 @@ class SpeedCapMonitor:
         if self.start_step < 0 and step * self.p.dt_s >= START_UP_S:
             self.start_hits, self.start_step = hits, step
         rolling = _rolling_cells(mobile)
-        share = self.share(hits, step, mobile)
+        share = self._share(hits, step, rolling)
         if share <= CAP_SHARE_LIMIT:
             self.streak, self.hits, self.step = 0, hits, step
             return
