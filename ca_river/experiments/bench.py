@@ -38,24 +38,11 @@ def _scene_for(n: int, dx_cm: float = 0.1, serial_max_cells: int = 0) -> dict:
 
 def small_lattice_rows(sizes=(16, 32, 64, 128), progress=print) -> list[dict]:
     """Microseconds per step on small lattices: one launch per step against 64 serial steps per launch (CPU)."""
-    from ca_river.model.engine import Engine
-
-    import taichi as ti
-
     rows = []
     for n in sizes:
         per_step = {}
         for mode, serial in (("launch", 0), ("serial", n * n)):
-            params = make_params(_scene_for(n, serial_max_cells=serial))
-            eng = Engine(params)
-            eng.load_state(busy_state(params))
-            eng.advance(64)
-            ti.sync()
-
-            def steps(k):
-                eng.advance(k)
-                ti.sync()
-
+            _, steps = _busy_engine(make_params(_scene_for(n, serial_max_cells=serial)), 64)
             per_step[mode] = 1e6 / (_median_rate(steps, 1, min_time=0.2))
         row = {"lattice": f"{n}x{n}", "cells": n * n, "launch_per_step_us": per_step["launch"],
                "serial_per_step_us": per_step["serial"], "serial_speedup": per_step["launch"] / per_step["serial"]}
@@ -79,6 +66,25 @@ def busy_state(params, seed: int = 7) -> dict[str, np.ndarray]:
     return {"static": static.astype(np.int32), "mobile": rng.integers(20, 200, (n, n)).astype(np.int32),
             "vel_x": (speed * np.cos(angle)).astype(np.int32), "vel_y": (speed * np.sin(angle)).astype(np.int32),
             "flight": np.zeros((n, n), np.int32)}
+
+
+def _busy_engine(params, warm_steps: int, state: dict | None = None):
+    """An engine on the busy state (``busy_state(params)`` unless given) stepped ``warm_steps`` steps
+    (so its kernels are compiled), and a closure running ``k`` more steps to completion (for timing)."""
+    from ca_river.model.engine import Engine
+
+    import taichi as ti
+
+    eng = Engine(params)
+    eng.load_state(busy_state(params) if state is None else state)
+    eng.advance(warm_steps)
+    ti.sync()
+
+    def steps(k):
+        eng.advance(k)
+        ti.sync()
+
+    return eng, steps
 
 
 def _median_rate(run_once, cells: int, min_time: float = 0.3, repeats: int = 3) -> float:
@@ -141,44 +147,38 @@ def launch_overhead_us(repeats: int = 2000) -> float:
 
 
 def compile_seconds(arch: str, cached: bool) -> float:
-    """Seconds from a fresh process's Engine to its first finished step, with or without the offline cache."""
+    """Seconds from a fresh process's Engine to its first finished step, with Taichi started as every
+    run starts it (:func:`~ca_river.model.runtime.init_taichi`), from an empty kernel cache or (``cached``)
+    from the cache a first process filled."""
+    import tempfile
+
     code = (
-        "import os, time, taichi as ti\n"
+        "import time, taichi as ti\n"
         "from ca_river.model.params import make_params\nfrom ca_river.model.scene import resolve_scene\n"
-        "from ca_river.model.engine import Engine\n"
-        f"ti.init(arch=ti.{'cpu' if arch == 'cpu' else arch}, offline_cache={cached}, log_level=ti.ERROR)\n"
+        "from ca_river.model.engine import Engine, init_taichi\n"
+        f"init_taichi({arch!r})\n"
         "e = Engine(make_params(resolve_scene({'lattice': {'size_cm': 3.2}})))\n"
         "t0 = time.perf_counter(); e.advance(1); ti.sync(); print(time.perf_counter() - t0)\n"
     )
-    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
     runs = 2 if cached else 1   # the first cached run fills the cache
     out = None
-    for _ in range(runs):
-        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
-        if res.returncode != 0:
-            return float("nan")
-        out = float(res.stdout.strip().splitlines()[-1])
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", TI_OFFLINE_CACHE_FILE_PATH=cache)
+        for _ in range(runs):
+            res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+            if res.returncode != 0:
+                return float("nan")
+            out = float(res.stdout.strip().splitlines()[-1])
     return out
 
 
 def child_rate(n: int, threads: int) -> float:
     """Cell-updates/s of the full step on an ``n`` x ``n`` busy lattice on ``threads`` CPU threads
     (run in a fresh process: a process's Taichi runtime has one thread count)."""
-    from ca_river.model.engine import Engine, init_taichi
-
-    import taichi as ti
+    from ca_river.model.engine import init_taichi
 
     init_taichi("cpu", threads)
-    params = make_params(_scene_for(n))
-    eng = Engine(params)
-    eng.load_state(busy_state(params))
-    eng.advance(2)
-    ti.sync()
-
-    def steps(k):
-        eng.advance(k)
-        ti.sync()
-
+    _, steps = _busy_engine(make_params(_scene_for(n)), 2)
     return _median_rate(steps, n * n, min_time=0.3, repeats=1)
 
 
@@ -207,10 +207,8 @@ def parallel_rows(sizes=(128, 256), rounds: int = 3, progress=print) -> list[dic
 def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | None = None,
               numpy_max: int = 4096, progress=print, parallel_sizes=(128, 256)) -> dict:
     """Measure the table; returns ``{"rows": [...], "machine": {...}}``."""
-    from ca_river.model.engine import Engine, init_taichi
+    from ca_river.model.engine import init_taichi
     from ca_river.model.reference import ReferenceStepper
-
-    import taichi as ti
 
     arch_used = init_taichi(arch, threads)
     # Mesa's software Vulkan device refuses buffers of 256 MB; GPUs and the CPU take them
@@ -223,18 +221,10 @@ def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | N
         params = make_params(_scene_for(n))
         state = busy_state(params)
         try:
-            eng = Engine(params)
-            eng.load_state(state)
-            eng.advance(1)
-            ti.sync()
+            eng, engine_steps = _busy_engine(params, 1, state)
         except RuntimeError as exc:   # e.g. a software Vulkan device's dispatch limit
             progress(f"{n}x{n}: the {arch_used} device refused this lattice ({str(exc).strip()[:60]}); skipped")
             continue
-
-        def engine_steps(k):
-            eng.advance(k)
-            ti.sync()
-
         engine_rate = _median_rate(engine_steps, n * n)
         numpy_rate = None
         if n <= numpy_max and n * n * NUMPY_BYTES_PER_CELL < avail / 2:
