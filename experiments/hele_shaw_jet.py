@@ -53,16 +53,10 @@ def speed_profile(x_cm: np.ndarray, mobile: np.ndarray, speed: np.ndarray, vmax:
 
 def measure(t0_s: float, t1_s: float, seed: int, sets: list[str]) -> dict:
     """The mean :func:`speed_profile` of the F = 0.125 heap over ``t0_s``..``t1_s`` (rolling volume per cm)."""
-    from ca_river.model.engine import Engine, init_taichi
-    from ca_river.model.params import VEL_ONE, make_params
-    from ca_river.model.scene import load_scene
+    from ca_river.model.params import VEL_ONE
+    from hele_shaw_toe import small_heap   # its neighbour in experiments/ (the script's folder is on sys.path)
 
-    scene, _ = load_scene("hele_shaw", ["lattice.size_cm=12", "source.flux_cm3_s=0.125", "run.duration_s=150",
-                                        f"run.seed={seed}"] + sets)
-    init_taichi("cpu", 1)
-    p = make_params(scene)
-    eng = Engine(p)
-    eng.advance(int(round(t0_s / p.dt_s)))
+    scene, p, eng = small_heap(t0_s, seed, sets)
     cm_per_vel = p.dx_cm / p.dt_s / VEL_ONE
     x_cm = (np.arange(p.nx) + 0.5) * p.dx_cm - scene["boundary"]["pour_at_cm"]
     profiles = []

@@ -134,11 +134,11 @@ def _sample(ref, h, m, toe, reach, cm_per_vel) -> dict:
             "film_cm": float(gm[reach + 1:toe].max()) if toe > reach + 1 else 0.0, "alt": alt}
 
 
-def step_summary(t0_s: float, t1_s: float, seed: int, sets: list[str]) -> dict:
-    """Step the F = 0.125 heap (12 cm) from ``t0_s`` to ``t1_s`` and collect the toe's numbers (see the module)."""
+def small_heap(t0_s: float, seed: int, sets: list[str]):
+    """The F = 0.125 heap of a 12 cm cell (the 150-s ``hele_shaw`` scene with ``sets``), grown by the
+    engine on one thread to ``t0_s``: (scene, params, engine). experiments/hele_shaw_jet.py uses it too."""
     from ca_river.model.engine import Engine, init_taichi
-    from ca_river.model.params import VEL_ONE, make_params
-    from ca_river.model.reference import ReferenceStepper
+    from ca_river.model.params import make_params
     from ca_river.model.scene import load_scene
 
     scene, _ = load_scene("hele_shaw", ["lattice.size_cm=12", "source.flux_cm3_s=0.125", "run.duration_s=150",
@@ -147,6 +147,15 @@ def step_summary(t0_s: float, t1_s: float, seed: int, sets: list[str]) -> dict:
     p = make_params(scene)
     eng = Engine(p)
     eng.advance(int(round(t0_s / p.dt_s)))
+    return scene, p, eng
+
+
+def step_summary(t0_s: float, t1_s: float, seed: int, sets: list[str]) -> dict:
+    """Step the F = 0.125 heap (12 cm) from ``t0_s`` to ``t1_s`` and collect the toe's numbers (see the module)."""
+    from ca_river.model.params import VEL_ONE
+    from ca_river.model.reference import ReferenceStepper
+
+    _, p, eng = small_heap(t0_s, seed, sets)
     ref = ReferenceStepper(p)
     ref.load_state(eng.state())
     ref.set_counters(*eng.counters())
