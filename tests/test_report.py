@@ -177,6 +177,28 @@ def test_verdicts_follow_the_measured_numbers(tmp_path):
     assert h2(4.9, tmp_path / "b") == "missed"
 
 
+def test_strata_and_two_size_roughness_come_from_the_segregation_table(tmp_path):
+    """H6 and H7's two-size checks read segregation.csv: the heaps of two sizes only, their own columns."""
+    from ca_river.experiments.segregation import COLUMNS
+    from ca_river.report.evidence import read_outputs
+    from ca_river.report.measure import measure
+
+    plan = next(p for p in report_plan.plans(fast=False) if p.name == "segregation")
+    rows = [dict(case="single", coarse_share=0.0, seed=1, rough_top_mm=0.02, rough_foot_mm=0.9),
+            dict(case="coarse_0.3", coarse_share=0.3, seed=1, rough_top_mm=0.1, rough_foot_mm=0.3,
+                 strat_std_before=0.01, strat_std_after=0.1),
+            dict(case="coarse_0.5", coarse_share=0.5, seed=1, rough_top_mm=0.1, rough_foot_mm=0.25,
+                 strat_std_before=0.05, strat_std_after=0.1)]
+    write_csv(tmp_path / "segregation.csv", COLUMNS, rows)
+    evidence = {"segregation": read_outputs(report_plan.Source(plan, tmp_path, False, "cmd", "reused"))}
+    (strata,) = measure("H6", evidence, {})
+    assert strata.finite == pytest.approx([0.1, 0.5]) and verdict(strata)[0] == "missed"   # median 0.3 > 0.25
+    two_size = [c for c in measure("H7", evidence, {}) if c.source == "segregation"]
+    assert [c.finite for c in two_size] == [pytest.approx([0.3, 0.25]), pytest.approx([3.0, 2.5])]
+    assert [verdict(c)[0] for c in two_size] == ["met", "met"]
+    assert "not in a --fast report" in measure("H6", {}, {})[0].reason
+
+
 def test_verdict_uses_the_tolerance_table():
     assert TOLERANCES["length"].kind == "rel"
     assert verdict(Check("x", "7 cm", 7.0, [5.7, 5.8, 1.0], "cm", "length"))[0] == "met"   # the median, 5.7

@@ -48,7 +48,8 @@ def _header(args_text, fast, sources, scene, wall_s) -> list[tuple[str, str]]:
                           if fast else "") + args_text),
               ("version", f"ca_river {__version__}"), ("git commit", git_commit()), ("rule set", rule_set(scene)),
               ("scenes", "bcii and bci piles (kinematics, phase-diagram), hele_shaw heaps (hele-shaw)" +
-               ("" if fast else ", bcii and river (convergence)")),
+               ("" if fast else ", bcii and river (convergence), hele_shaw heaps of one and two grain sizes "
+                               "(segregation)")),
               ("seeds", ", ".join(map(str, seeds))),
               ("machine", f"{platform.node() or 'unknown'}: {platform.platform()}, {os.cpu_count()} cores, "
                           f"Python {platform.python_version()}"),

@@ -11,7 +11,8 @@ from ca_river.running.rundir import RunDir
 
 #: The tables each experiment writes, by experiment name.
 TABLES = {"kinematics": ("kinematics.csv",), "phase-diagram": ("phase_diagram.csv", "phase_runs.csv"),
-          "hele-shaw": ("hele_shaw.csv",), "convergence": ("convergence.csv", "runs.csv", "seed_scatter.csv")}
+          "hele-shaw": ("hele_shaw.csv",), "convergence": ("convergence.csv", "runs.csv", "seed_scatter.csv"),
+          "segregation": ("segregation.csv",)}
 #: Side files in JSON, by experiment name (the kinematics experiment's omega windows, row by row).
 SIDE_FILES = {"kinematics": ("windows.json",)}
 

@@ -177,6 +177,11 @@ def collect(evidence: dict, roughness: list[tuple[str, list[float]]]) -> dict[st
         "roughness": Figure("roughness", "Surface roughness of the Hele-Shaw heap (Fig. 11)",
                             model_roughness(roughness), paper_roughness(),
                             "rms elevation about a straight line in 12 mm windows, w = 4 mm heaps."),
+        "segregation": Figure("segregation", "Two grain sizes on the Hele-Shaw heap (H6, H7)",
+                              fig(evidence.get("segregation"), "segregation.png"), None,
+                              "Surface coarse share, layering before and after x_ci and roughness of the heaps "
+                              "of one size and of two (segregation experiment); the paper's text gives no values "
+                              "of its strata to draw."),
         "error_vs_runtime": Figure("error_vs_runtime", "Error against run time (convergence experiment)",
                                    fig(conv, "error_vs_runtime.png"), None,
                                    "Each quantity's error against the finest cell, against the run's wall time."),

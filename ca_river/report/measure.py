@@ -347,9 +347,23 @@ def _h5(ev, scene):
                   reason="no flux has both a sandpile r2 and a w = 12 mm x_ci", source="hele-shaw phase-diagram")]
 
 
+def _two_size_heaps(ev) -> list[dict]:
+    out = ev.get("segregation")
+    return [r for r in (out.rows() if out else []) if _finite(r.get("coarse_share")) and r["coarse_share"] > 0]
+
+
+def _no_segregation(ev) -> str:
+    if ev.get("segregation") is None:
+        return "the segregation experiment (two grain sizes) is not in a --fast report"
+    return "no two-size heap turned intermittent (no x_ci to split its layering at)"
+
+
 def _h6(ev, scene):
-    return [Check("stratification", "only once intermittent", None, [], "", "positive",
-                  reason="the model has one grain species, so strata of different grains cannot form")]
+    heaps = [r for r in _two_size_heaps(ev) if _finite(r.get("strat_std_before")) and _finite(r.get("strat_std_after"))
+             and r["strat_std_after"] > 0]
+    return [Check("layering of the two-size heaps before x_ci / after (rms of the coarse share down each column)",
+                  "strata only once intermittent", None, [r["strat_std_before"] / r["strat_std_after"] for r in heaps],
+                  "", "strata_contrast", reason=_no_segregation(ev), source="segregation")]
 
 
 def window_roughness_mm(profile_cm: np.ndarray, dx_cm: float, window_cm: float = 1.2) -> list[float]:
@@ -403,10 +417,18 @@ def _h7(ev, scene):
     kept = hs is not None and any(hs.run_of(r) is not None for r in _hs(ev))
     why = ("the heaps at w = 4 mm are shorter than two 12 mm windows above the reading line" if kept else
            "the Hele-Shaw folder keeps no snapshots (a committed folder keeps its table only)")
+    heaps = _two_size_heaps(ev)
     return [Check("rms elevation over 12 mm near the top (w = 4 mm heaps, last snapshot)", "about 0.1 mm", 0.1,
                   [p[1][0] for p in profiles], "mm", "roughness", reason=why),
             Check("rms elevation over 12 mm near the foot", "about 0.3 mm", 0.3, [p[1][-1] for p in profiles], "mm",
-                  "roughness", reason=why)]
+                  "roughness", reason=why),
+            Check("the same near the foot, heaps of two grain sizes (segregation experiment)", "about 0.3 mm", 0.3,
+                  _column(heaps, "rough_foot_mm"), "mm", "roughness", reason=_no_segregation(ev),
+                  source="segregation"),
+            Check("foot / top of the two-size heaps' rms", "about 3 (0.3 mm / 0.1 mm)", 3.0,
+                  [r["rough_foot_mm"] / r["rough_top_mm"] for r in heaps
+                   if _finite(r.get("rough_foot_mm")) and _finite(r.get("rough_top_mm")) and r["rough_top_mm"] > 0],
+                  "", "roughness", reason=_no_segregation(ev), source="segregation")]
 
 
 def _h8(ev, scene):

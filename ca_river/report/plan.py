@@ -100,10 +100,14 @@ def plans(fast: bool) -> list[ExperimentPlan]:
                        _grid(gap_cm=hs_w, flux_cm3_s=hs_f, seed=hs_s),
                        "about a minute" if fast else "about 15 minutes on 2 cores"),
     ]
-    if not fast:   # the convergence runs take 25 minutes: the full report only
+    if not fast:   # the convergence runs take 25 minutes, the two-size heaps 10: the full report only
         out.append(ExperimentPlan("convergence", "convergence", "runs.csv", (),
                                   tuple({"run": p.name} for p in convergence.plan(fast=False)),
                                   "about 25 minutes on 2 cores"))
+        out.append(ExperimentPlan("segregation", "segregation", "segregation.csv",
+                                  ("--shares", "0.15,0.3,0.5", "--seeds", "1,2"),
+                                  _grid(coarse_share=(0.0, 0.15, 0.3, 0.5), seed=(1, 2)),
+                                  "about 10 minutes on 2 cores (8 heaps of 150 s)"))
     return out
 
 

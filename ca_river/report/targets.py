@@ -80,6 +80,8 @@ TOLERANCES = {
                                     "are 20 % apart"),
     "lines": Tolerance("rel", 0.25, "chosen here: 'lies on' read as within 25 %"),
     "roughness": Tolerance("rel", 0.5, "the paper's one significant figure (0.1 and 0.3 mm)"),
+    "strata_contrast": Tolerance("max", 0.25, "chosen here: 'visible only once intermittent' read as strata "
+                                              "before x_ci at most a quarter as strong as after"),
     "linear": Tolerance("min", 0.9, "chosen here: R^2 of a straight line through x_ci(F) of at least 0.9"),
 }
 
@@ -257,7 +259,7 @@ TARGETS = [
            "hele_shaw"),
     Target("H5", "revolving-river analogy", "the w = 12 mm line lies on the sandpile's R2/R3 lines", "hele-shaw",
            "hele_shaw", "the text's R2/R3 (not the caption's R1/R2)"),
-    Target("H6", "stratification", "visible only once the heap is intermittent", ""),
+    Target("H6", "stratification", "visible only once the heap is intermittent", "segregation", "segregation"),
     Target("H7", "surface roughness (segregation hypothesis)", "rms elevation over 12 mm windows grows from "
            "about 0.1 mm near the top to about 0.3 mm near the foot", "hele-shaw", "roughness"),
     Target("H8", "feeding height held fixed above the apex (Alonso-Llanes et al. 2017)", "the critical size grows "
