@@ -204,8 +204,60 @@ def parallel_rows(sizes=(128, 256), rounds: int = 3, progress=print) -> list[dic
     return rows
 
 
+#: The step's parts, as :func:`pass_profile` names them.
+PASSES = {1: "exchange (survey, failure, settling, erosion)", 2: "motion (transport, gravity, friction, rounding)",
+          3: "gather"}
+
+
+def pass_profile(n: int = 256, rounds: int = 5, progress=print) -> list[dict]:
+    """Nanoseconds per cell of each pass of the step on the busy ``n`` x ``n`` state, and the rest.
+
+    Each pass runs alone (``Engine._one_pass``) from the busy state advanced one step; the
+    passes and the whole step are timed in turn, ``rounds`` times (so that a change of the
+    machine's load hits them alike), and each part's median is kept. "Source and
+    bookkeeping" is the whole step less its three passes. Pass 1 dilutes a resting layer's
+    velocity in place, so the state is loaded again before each timing.
+    """
+    import taichi as ti
+
+    params = make_params(_scene_for(n))
+    state = busy_state(params)
+    eng, full_steps = _busy_engine(params, 1, state)
+    for pass_ in PASSES:
+        eng._one_pass(pass_, 1)      # compiled outside the timing
+
+    def timed(part) -> float:
+        eng.load_state(state)
+        eng.advance(1)
+        ti.sync()
+        if part == "step":
+            return 1e9 / _median_rate(full_steps, n * n, min_time=0.2, repeats=1)
+
+        def run(k):
+            for _ in range(k):
+                eng._one_pass(part, 1)
+            ti.sync()
+
+        return 1e9 / _median_rate(run, n * n, min_time=0.2, repeats=1)
+
+    parts = (*PASSES, "step")
+    times = {part: [] for part in parts}
+    for _ in range(rounds):
+        for part in parts:
+            times[part].append(timed(part))
+    ns = {part: statistics.median(v) for part, v in times.items()}
+    full = ns["step"]
+    rows = [{"part": f"pass {k}: {name}", "ns_per_cell": ns[k], "share": ns[k] / full} for k, name in PASSES.items()]
+    rest = full - sum(ns[k] for k in PASSES)
+    rows.append({"part": "source and bookkeeping (the step less its passes)", "ns_per_cell": rest, "share": rest / full})
+    rows.append({"part": "the whole step", "ns_per_cell": full, "share": 1.0})
+    for row in rows:
+        progress(f"{row['part']:>52} {row['ns_per_cell']:8.1f} ns/cell {100 * row['share']:6.1f} %")
+    return rows
+
+
 def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | None = None,
-              numpy_max: int = 4096, progress=print, parallel_sizes=(128, 256)) -> dict:
+              numpy_max: int = 4096, progress=print, parallel_sizes=(128, 256), profile_size: int = 256) -> dict:
     """Measure the table; returns ``{"rows": [...], "machine": {...}}``."""
     from ca_river.model.engine import init_taichi
     from ca_river.model.reference import ReferenceStepper
@@ -249,13 +301,15 @@ def run_bench(sizes=(256, 1024, 4096, 8192), arch: str = "cpu", threads: int | N
     if arch_used in ("x64", "arm64"):
         progress(f"{'small':>10} {'launch/step us':>12} {'serial us':>12} {'speed-up':>8}   (numerics.serial_max_cells)")
         small = small_lattice_rows(progress=progress)
+    progress(f"profile of the step on the busy {profile_size}x{profile_size} state (each pass alone):")
+    profile = pass_profile(profile_size, progress=progress)
     parallel = []
     if arch_used in ("x64", "arm64") and parallel_sizes:
         progress(f"{'parallel':>10} {'1 thr M/s':>10} {'2 thr M/s':>10} {'efficiency':>10}   "
                  "(2-thread speed / (2 x 1-thread speed), median of 3 rounds)")
         parallel = parallel_rows(parallel_sizes, progress=progress)
     machine = {"arch": arch_used, "threads": threads or os.cpu_count(), "launch_overhead_us": launch,
-               "small_lattices": small, "parallel": parallel,
+               "small_lattices": small, "parallel": parallel, "profile": profile,
                "compile_cold_s": compile_seconds("cpu" if arch_used in ("x64", "arm64") else arch_used, False),
                "compile_cached_s": compile_seconds("cpu" if arch_used in ("x64", "arm64") else arch_used, True)}
     return {"rows": rows, "machine": machine}
@@ -282,7 +336,7 @@ def main_bench(json_path: Path | None, arch: str, threads: int | None, sizes, pa
     if json_path:
         from ca_river.running.io import write_json
 
-        write_json(Path(json_path), result["rows"] + m["parallel"])
+        write_json(Path(json_path), result["rows"] + m["parallel"] + m["profile"])
     return 0
 
 

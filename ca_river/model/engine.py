@@ -264,22 +264,32 @@ class EngineCore:
         for s in range(count):
             self._one_step(first + s, self.inject_table[s], self.inject_table[s + 1])
 
+    @ti.kernel
+    def _one_pass(self, pass_: ti.template(), step: ti.i32):
+        # one pass alone, for the bench's profile of the step (compiled only when it is called)
+        self._visit(pass_, step)
+
     @ti.func
     def _one_step(self, step, inject_before, inject_after):
         for pass_ in ti.static(range(1, 4)):
-            if ti.static(self.use_skip):
-                # the awake blocks' cells only; every pass is gather-form (a cell writes only
-                # itself), so the order of the list, filled by an atomic counter, changes no bit
-                for t in range(ti.cast(self.n_awake[None], ti.i32) * BLOCK * BLOCK):
-                    i, j = ti_block_cell(self, t)
-                    if i < self.kp.nx and j < self.kp.ny:
-                        self._cell_pass(pass_, step, i, j)
-            else:
-                for i, j in ti.ndrange(self.kp.nx, self.kp.ny):
-                    self._cell_pass(pass_, step, i, j)
+            self._visit(pass_, step)
         for k in range(self.jet_weight.shape[0]):
             self._source(k, inject_before, inject_after)  # 4
         self._bookkeeping()                              # 5
+
+    @ti.func
+    def _visit(self, pass_: ti.template(), step):
+        """Pass ``pass_`` over the cells the step visits: the awake blocks' (with skipping) or all."""
+        if ti.static(self.use_skip):
+            # the awake blocks' cells only; every pass is gather-form (a cell writes only
+            # itself), so the order of the list, filled by an atomic counter, changes no bit
+            for t in range(ti.cast(self.n_awake[None], ti.i32) * BLOCK * BLOCK):
+                i, j = ti_block_cell(self, t)
+                if i < self.kp.nx and j < self.kp.ny:
+                    self._cell_pass(pass_, step, i, j)
+        else:
+            for i, j in ti.ndrange(self.kp.nx, self.kp.ny):
+                self._cell_pass(pass_, step, i, j)
 
     @ti.func
     def _cell_pass(self, pass_: ti.template(), step, i, j):
