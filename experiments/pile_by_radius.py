@@ -21,10 +21,40 @@ For each run folder (a pile grown with ``observe.river`` on), binned by the foot
 - from the snapshots in the bin (``experiments/pile_rolling.py``): the share of the flank
   rolling within 45 degrees of the river and away from it, and the outlets (median, max).
 
-Then, for the whole run: r1, r2, r3 (``observe.regimes.transition_radii``) and the exponent
-of |omega| against r over the bins after the onset in which the river is continuous in at
-least half the samples. ``--figure PNG`` draws the regime shares, the quiet share and the
-rolling flank away from the river against r, one panel per run.
+Then, for the whole run: r1, r2, r3 read from the regime shares over a sliding radius window
+(:func:`share_radii`, the definitions below), those of ``observe.regimes.transition_radii``
+beside them (``old r1/r2/r3``: r2 there is the first intermittent sample after r1, so a single
+stop-up front sets it), the continuous window between r1 and r2 (P2, P5), and the exponent of
+|omega| against r over the bins after the onset in which the river is continuous in at least
+half the samples. ``--figure PNG`` draws the regime shares, the quiet share and the rolling
+flank away from the river against r, one panel per run; ``--flux-figure PNG`` draws every run
+as one row of its regime against r, ordered by flux, with r1, r2, r3 marked (the paper's
+Fig. 1 axes); ``--csv`` writes one line per run (r1, r2, r3, the window, the intermittent
+share per 1-cm bin, fronts, turns, the run command).
+
+The transition radii (:func:`share_radii`; the paper's P1-P4, the labels of
+``observe.regimes.label_history`` after its first window). The shares of each label are
+taken over the samples whose foot radius lies within ``window_cm`` (0.5 cm) of a centre c,
+the centres ``STEP_CM`` apart and their windows inside the history:
+
+- **r1** (P1 -> P2, one stable continuous river): the first centre from which the continuous
+  share stays at least ``CONTINUOUS_MIN`` (0.5, the majority) for ``R1_HOLD_CM`` (0.5 cm);
+- **r2** (P2 -> P3, intermittent episodes take a share): the first centre from r1 on (from the
+  river's first continuous sample where there is no r1, from the start where there is none of
+  those either: a direct transition) whose window is intermittent in at least
+  ``INTERMITTENT_MIN`` (0.25) of its samples, and the samples from its window's start to
+  ``R2_HOLD_CM`` (1 cm) past it, or to the end of the history if that comes first, are too;
+  so one front, which labels one classifier window (10 s) intermittent, sets r2 only where
+  10 s is a quarter of the time the pile takes to grow 1.25 cm;
+- **r3** (P3 -> P4, intermittent only): the first centre from r2 on from which the continuous
+  share stays at most ``CONTINUOUS_GONE`` (0.05) at every centre to the end of the history,
+  with at least ``window_cm`` of centres after it; NaN (censored) when the run ends sooner;
+- the **continuous window** is [r1, r2) (to the end of the history when there is no r2):
+  its width and its continuous share; width 0 where there is no r1.
+
+The radii are in the pile's radius, not its time, so at a higher flux the same window spans a
+shorter time: one front weighs more (at F = 2 cm^3/s and r = 8 cm the pile grows 0.5 cm in
+about 35 s against 140 s at F = 0.5).
 
 Example::
 
@@ -42,15 +72,20 @@ import numpy as np
 
 from ca_river.observe import regimes
 from ca_river.observe.observables import footprint_radius_cm
+from ca_river.observe.river import turns_after_onset
 from ca_river.running.rundir import RunDir
 
 _ROLLING_PATH = Path(__file__).resolve().parent / "pile_rolling.py"
 _SPEC = importlib.util.spec_from_file_location("pile_rolling", _ROLLING_PATH)
 pile_rolling = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(pile_rolling)
+_TURNS_SPEC = importlib.util.spec_from_file_location("river_turns", _ROLLING_PATH.parent / "river_turns.py")
+river_turns = importlib.util.module_from_spec(_TURNS_SPEC)
+_TURNS_SPEC.loader.exec_module(river_turns)
 
 FLOW_THRESHOLD_CM3 = 1e-4        # the classifier's "flowing" foot (observe.regimes.classify)
 SHORT_CM = 0.5                   # a river that ends this far above the foot has stopped short (5 cells)
+CSV_BINS_CM = (2, 9)             # the 1-cm bins of the csv's intermittent shares: 2-3 ... 8-9 cm
 
 
 def front_events(time_s, front_radius, speeds, foot_radius, dx_cm: float) -> list[dict]:
@@ -118,6 +153,120 @@ def net_turns(azimuth_deg) -> float:
     a = np.asarray(azimuth_deg, float)
     a = a[np.isfinite(a)]
     return float(a[-1] - a[0]) / 360.0 if a.size > 1 else 0.0
+
+
+WINDOW_CM = 0.5                  # the sliding radius window of the regime shares
+STEP_CM = 0.05                   # spacing of its centres
+CONTINUOUS_MIN = 0.5             # r1: the continuous river holds the majority of a window ...
+R1_HOLD_CM = 0.5                 # ... at every centre over this much radius
+INTERMITTENT_MIN = 0.25          # r2: a quarter of the samples intermittent ...
+R2_HOLD_CM = 1.0                 # ... in the window and from it to this far past the centre
+CONTINUOUS_GONE = 0.05           # r3: the continuous share at most this, to the end
+
+
+def regime_profile(radius_cm, labels, settled, window_cm: float = WINDOW_CM,
+                   step_cm: float = STEP_CM) -> dict:
+    """Each label's share over the settled samples within ``window_cm / 2`` of each centre.
+
+    The centres are ``step_cm`` apart, the first and last ``window_cm / 2`` inside the
+    settled history's radii; a centre whose window holds no sample is left out.
+
+    Examples
+    --------
+    >>> r = np.linspace(1.0, 3.0, 201)
+    >>> lab = np.where(r < 2.0, "unstable", "continuous")
+    >>> prof = regime_profile(r, lab, np.ones(r.size, bool), window_cm=0.5, step_cm=0.25)
+    >>> [float(round(c, 2)) for c in prof["centre"]], [float(round(v, 2)) for v in prof["continuous"]]
+    ([1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75], [0.0, 0.0, 0.02, 0.51, 1.0, 1.0, 1.0])
+    """
+    r, lab, ok = np.asarray(radius_cm, float), np.asarray(labels), np.asarray(settled, bool)
+    r, lab = r[ok], lab[ok]
+    half = window_cm / 2
+    n = int(math.floor((r.max() - r.min() - window_cm) / step_cm + 1e-9)) + 1 if r.size else 0
+    centres = [float(r.min() + half + k * step_cm) for k in range(max(n, 0))]
+    prof = {"centre": [], **{name: [] for name in regimes.LABELS}}
+    for c in centres:
+        inside = lab[np.abs(r - c) <= half + 1e-12]
+        if inside.size == 0:
+            continue
+        prof["centre"].append(c)
+        for name in regimes.LABELS:
+            prof[name].append(float(np.mean(inside == name)))
+    return {key: np.asarray(val, float) for key, val in prof.items()}
+
+
+def longest_majority(centre, share, floor: float = CONTINUOUS_MIN) -> tuple[float, float]:
+    """(start, length in cm) of the longest run of centres whose share is at least ``floor``
+    (length 0 for a single centre; NaN, 0 where there is none).
+
+    Examples
+    --------
+    >>> longest_majority(np.arange(6) * 0.1, np.array([0.6, 0.2, 0.7, 0.8, 0.9, 0.1]))
+    (0.2, 0.2)
+    """
+    best, run_start = (math.nan, 0.0), None
+    for k, c in enumerate(centre):
+        if share[k] >= floor:
+            run_start = k if run_start is None else run_start
+            length = float(centre[k] - centre[run_start])
+            if math.isnan(best[0]) or length > best[1] + 1e-9:
+                best = (round(float(centre[run_start]), 9), round(length, 9))
+        else:
+            run_start = None
+    return best
+
+
+def _first_r1(centre, continuous, hold_cm: float) -> float:
+    """The first centre from which the continuous share stays at least CONTINUOUS_MIN for hold_cm."""
+    for k, c in enumerate(centre):
+        stretch = (centre >= c - 1e-9) & (centre <= c + hold_cm + 1e-9)
+        if centre[-1] >= c + hold_cm - 1e-9 and (continuous[stretch] >= CONTINUOUS_MIN).all():
+            return float(c)
+    return math.nan
+
+
+def share_radii(radius_cm, labels, settled, window_cm: float = WINDOW_CM, step_cm: float = STEP_CM,
+                r2_min: float = INTERMITTENT_MIN, r2_hold_cm: float = R2_HOLD_CM) -> dict:
+    """r1, r2, r3 (cm), the continuous window's width and continuous share, read from the regime
+    shares over a sliding radius window (the module's docstring states the definitions).
+
+    NaN where the history does not get there; ``r3`` NaN too where the run ends before the
+    continuous share has stayed gone for a window; ``window_cm`` of the result 0 where there
+    is no r1, and measured to the end of the history where there is no r2 (``window_open``).
+    """
+    r, lab, ok = np.asarray(radius_cm, float), np.asarray(labels), np.asarray(settled, bool)
+    prof = regime_profile(r, lab, ok, window_cm, step_cm)
+    centre, cont, inter = prof["centre"], prof["continuous"], prof["intermittent"]
+    out = {"r1": math.nan, "r2": math.nan, "r3": math.nan, "window_cm": 0.0, "window_continuous": math.nan,
+           "window_open": False, "longest_continuous_from": math.nan, "longest_continuous_cm": 0.0}
+    if centre.size == 0:
+        return out
+    out["longest_continuous_from"], out["longest_continuous_cm"] = longest_majority(centre, cont)
+    r1 = _first_r1(centre, cont, R1_HOLD_CM)
+    cont_any = np.nonzero(ok & (lab == "continuous"))[0]
+    start = r1 if np.isfinite(r1) else (float(r[cont_any[0]]) if cont_any.size else -math.inf)
+    rs, ls = r[ok], lab[ok]
+    r2 = math.nan
+    for k in np.nonzero((centre >= start - 1e-9) & (inter >= r2_min))[0]:
+        c = centre[k]
+        ahead = (rs >= c - window_cm / 2) & (rs <= c + r2_hold_cm)
+        if np.mean(ls[ahead] == "intermittent") >= r2_min:
+            r2 = float(c)
+            break
+    r3 = math.nan
+    if np.isfinite(r2):
+        gone = cont <= CONTINUOUS_GONE
+        for k in np.nonzero(centre >= r2 - 1e-9)[0]:
+            if gone[k:].all():
+                r3 = float(centre[k]) if centre[-1] - centre[k] >= window_cm - 1e-9 else math.nan
+                break
+    out.update(r1=r1, r2=r2, r3=r3)
+    if np.isfinite(r1):
+        end = r2 if np.isfinite(r2) else float(rs.max())
+        inside = (rs >= r1) & (rs < end) if end > r1 else np.zeros(rs.size, bool)
+        out.update(window_cm=max(end - r1, 0.0), window_open=not np.isfinite(r2),
+                   window_continuous=float(np.mean(ls[inside] == "continuous")) if inside.any() else math.nan)
+    return out
 
 
 def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled, dx_cm: float,
@@ -218,7 +367,9 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
     rows = series_rows(ts, labels, speeds, edges, settled, scene["lattice"]["dx_cm"], omega_law=law,
                        quiet_labels=quiet_labels)
     add_snapshot_measures(run, rows, ts, scene["rules"]["thick_cm"])
-    radii = regimes.transition_radii(t, r, labels, window_s=window)
+    radii = share_radii(r, labels, settled)
+    old = regimes.transition_radii(t, r, labels, window_s=window)
+    radii.update({f"old_{key}": val for key, val in old.items()})
     onset = np.nonzero(np.asarray(labels) == "continuous")[0]
     onset_r = float(r[onset[0]]) if onset.size else math.nan
     events = front_events(t, ts["front_radius_cm"], speeds, r, scene["lattice"]["dx_cm"])
@@ -228,7 +379,35 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
               "omega_exponent": omega_exponent(rows, onset_r) if np.isfinite(onset_r) else math.nan}
     for name in regimes.LABELS:
         totals[name] = float(np.mean(np.asarray(labels)[settled] == name))
+    totals["profile"] = regime_profile(r, labels, settled)
+    lab = np.asarray(labels)
+    totals["intermittent_by_cm"] = {lo: float(np.mean(lab[sel] == "intermittent"))
+                                    for lo in range(CSV_BINS_CM[0], CSV_BINS_CM[1])
+                                    if (sel := settled & (r >= lo) & (r < lo + 1)).any()}
+    totals.update(turns_of(t, r, ts["river_azimuth_deg"], labels))
+    totals.update(flux=flux, seed=scene["run"]["seed"], command=run_command(scene))
     return rows, totals
+
+
+def turns_of(time_s, radius_cm, azimuth_deg, labels) -> dict:
+    """Net turns after the river's onset and the longest one-way stretch after it
+    (``experiments/river_turns.py``'s reading)."""
+    river = turns_after_onset(time_s, radius_cm, azimuth_deg, labels)
+    if river["onset_index"] is None:
+        return {"turns_after_onset": 0.0, "turns_one_way": 0.0}
+    k = river["onset_index"]
+    one_way = river_turns.longest_one_way(np.asarray(time_s, float)[k:], np.asarray(azimuth_deg, float)[k:])
+    return {"turns_after_onset": river["signed_turns_after_onset"], "turns_one_way": one_way}
+
+
+def run_command(scene: dict) -> str:
+    """The command that grows the pile, rebuilt from its resolved scene (the grown piles differ
+    only in these keys)."""
+    keys = {"run.seed": scene["run"]["seed"], "run.duration_s": scene["run"]["duration_s"],
+            "lattice.size_cm": scene["lattice"]["size_cm"], "run.snapshot_every_s": scene["run"]["snapshot_every_s"],
+            "run.sample_every_s": scene["run"]["sample_every_s"], "source.flux_cm3_s": scene["source"]["flux_cm3_s"]}
+    sets = " ".join(f"--set {key}={val:g}" for key, val in keys.items())
+    return f"python -m ca_river.cli run river --threads 1 --quiet --out RUN {sets}"
 
 
 def topography_from(run: str, t0: float) -> dict:
@@ -330,20 +509,91 @@ def draw(results: list[tuple[str, list[dict], Path | None]], png: str) -> None:
     fig.savefig(png, dpi=70)
 
 
+CSV_FIELDS = ("flux_cm3_s", "seed", "final_r_cm", "r1_cm", "r2_cm", "r3_cm", "window_cm", "window_continuous",
+              "window_open", "longest_continuous_from_cm", "longest_continuous_cm", "old_r1_cm", "old_r2_cm",
+              "old_r3_cm") + tuple(f"intermittent_{lo}_{lo + 1}cm" for lo in range(*CSV_BINS_CM)) + (
+              "fronts", "turns_after_onset", "turns_one_way", "run", "command")
+
+
+def write_csv(path: str, results: list[tuple[str, dict]]) -> None:
+    """One line per run: its radii, continuous window, intermittent share per 1-cm bin, fronts, turns."""
+    import csv
+
+    fmt = lambda v: "" if isinstance(v, float) and math.isnan(v) else (f"{v:.3f}" if isinstance(v, float) else v)
+    with open(path, "w", newline="") as fh:
+        out = csv.writer(fh)
+        out.writerow(CSV_FIELDS)
+        for run, tot in sorted(results, key=lambda item: (item[1]["flux"], item[1]["seed"])):
+            bins = [tot["intermittent_by_cm"].get(lo, math.nan) for lo in range(*CSV_BINS_CM)]
+            out.writerow([fmt(v) for v in (
+                f"{tot['flux']:g}", tot["seed"], tot["final_r"], tot["r1"], tot["r2"], tot["r3"], tot["window_cm"],
+                tot["window_continuous"], int(tot["window_open"]), tot["longest_continuous_from"],
+                tot["longest_continuous_cm"], tot["old_r1"], tot["old_r2"], tot["old_r3"], *bins, tot["fronts"],
+                tot["turns_after_onset"], tot["turns_one_way"], run, tot["command"])])
+
+
+def draw_flux(results: list[tuple[str, dict]], png: str) -> None:
+    """Every run as one row of its regime shares against r (stacked colours per 0.5-cm window
+    centre), ordered by flux, with r1, r2, r3 marked: the paper's Fig. 1 axes from grown piles."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from ca_river.experiments.phase_diagram import COLOURS
+
+    order = sorted(results, key=lambda item: (item[1]["flux"], item[1]["seed"]))
+    fig, ax = plt.subplots(figsize=(9.0, 0.55 * len(order) + 1.6))
+    marks = {"r1": ("r1", "k", "o"), "r2": ("r2", "tab:red", "s"), "r3": ("r3", "darkred", "^")}
+    for y, (_, tot) in enumerate(order):
+        prof = tot["profile"]
+        bottom = np.full(prof["centre"].size, y - 0.4)
+        for lab in ("continuous", "unstable", "intermittent"):
+            height = 0.8 * prof[lab]
+            ax.bar(prof["centre"], height, STEP_CM, bottom=bottom, color=COLOURS[lab], linewidth=0,
+                   label=lab if y == 0 else None)
+            bottom = bottom + height
+        for key, (name, colour, marker) in marks.items():
+            if np.isfinite(tot[key]):
+                ax.plot(tot[key], y, marker, color=colour, ms=8, mec="white", label=name if y == 0 else None)
+        if tot["window_cm"] > 0:
+            ax.plot([tot["r1"], tot["r1"] + tot["window_cm"]], [y + 0.45] * 2, "-", color="tab:blue", lw=3,
+                    label="continuous window [r1, r2)" if not ax.get_legend_handles_labels()[1].count(
+                        "continuous window [r1, r2)") else None)
+    ax.set_yticks(range(len(order)))
+    ax.set_yticklabels([f"F = {tot['flux']:g}, seed {tot['seed']}" for _, tot in order])
+    ax.set_xlabel("pile radius r (cm)")
+    ax.set_ylabel("flux F (cm$^3$/s), grown piles")
+    ax.set_ylim(-0.6, len(order) - 0.3)
+    ax.set_title(f"regime shares over a {WINDOW_CM:g}-cm radius window (default model, 22 cm table, 500 cm$^3$)",
+                 fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    fig.savefig(png, dpi=80)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="run folders (piles with observe.river on)")
     ap.add_argument("--bin-cm", type=float, default=1.0, help="radius bin width (cm)")
     ap.add_argument("--figure", help="write the regime-against-r figure to this PNG")
     ap.add_argument("--label", action="append", help="panel title per run (default: the folder)")
+    ap.add_argument("--flux-figure", help="write every run as one row of its regime against r, ordered by flux, "
+                    "with r1, r2, r3 marked, to this PNG")
+    ap.add_argument("--csv", help="write one line per run (radii, window, intermittent share per 1-cm bin, fronts, "
+                    "turns, command) to this CSV")
     ap.add_argument("--topography-from", type=float, help="also measure the topography of the snapshots from "
                     "this time (s) on (outer ring, deltas, valley and crest slopes)")
     args = ap.parse_args(argv)
-    results = []
+    results, totals = [], []
     for k, run in enumerate(args.runs):
         rows, tot = measure(run, args.bin_cm)
+        totals.append((run, tot))
         print(f"\n{run}: final r {tot['final_r']:.2f} cm at {tot['t_end']:.0f} s; onset r {tot['onset_r']:.2f}; "
-              f"r1 {tot['r1']:.2f}, r2 {tot['r2']:.2f}, r3 {tot['r3']:.2f}; fronts {tot['fronts']}; "
+              f"r1 {tot['r1']:.2f}, r2 {tot['r2']:.2f}, r3 {tot['r3']:.2f} (old r1/r2/r3 {tot['old_r1']:.2f} / "
+              f"{tot['old_r2']:.2f} / {tot['old_r3']:.2f}); continuous window {tot['window_cm']:.2f} cm"
+              f"{' (to the end)' if tot['window_open'] else ''}, continuous share {tot['window_continuous']:.2f}; "
+              f"longest continuous-majority stretch {tot['longest_continuous_cm']:.2f} cm from "
+              f"{tot['longest_continuous_from']:.2f}; turns after onset {tot['turns_after_onset']:+.2f}, "
+              f"one way {tot['turns_one_way']:+.2f}; fronts {tot['fronts']}; "
               f"quiet {tot['quiet']:.3f}; shares cont/unst/interm {tot['continuous']:.2f} / {tot['unstable']:.2f} / "
               f"{tot['intermittent']:.2f}; |omega| ~ r^{tot['omega_exponent']:.2f} (continuous bins after onset)")
         print("| " + " | ".join(COLUMNS) + " |")
@@ -360,6 +610,10 @@ def main(argv=None) -> None:
         results.append((label, rows, snaps[-1] if snaps else None))
     if args.figure:
         draw(results, args.figure)
+    if args.flux_figure:
+        draw_flux(totals, args.flux_figure)
+    if args.csv:
+        write_csv(args.csv, totals)
 
 
 if __name__ == "__main__":

@@ -58,3 +58,50 @@ def test_bins_read_the_planted_quiet_stretch_front_and_turns():
     assert abs(by_lo[5.0]["turns"] - 30.0 * 20.0 / 360.0) < 0.05      # 20 s per bin at 30 deg/s
     rows_cont = [dict(w, continuous=1.0, omega=0.5 * (w["r_lo"] + w["r_hi"]) ** -2.0) for w in rows]
     assert abs(by_radius.omega_exponent(rows_cont, 2.5) + 2.0) < 1e-9
+
+
+def _planted_labels(parts, dr=0.005):
+    """Labels of a pile growing by ``dr`` per sample through ``parts``: (radius to, pattern),
+    the pattern repeated over the stretch (e.g. 10 'continuous' then 2 'intermittent')."""
+    radius, labels, r = [], [], 2.0
+    for r_to, pattern in parts:
+        k = 0
+        while r < r_to - 1e-9:
+            radius.append(r)
+            labels.append(pattern[k % len(pattern)])
+            r += dr
+            k += 1
+    return np.array(radius), np.array(labels)
+
+
+def test_share_radii_read_a_planted_regime_sequence_and_skip_single_fronts():
+    """Unstable to 4 cm (with a front at 3 cm), one continuous river to 6 cm (one front at
+    5 cm: 20 samples, as a 10-s window at F = 0.5), continuous and intermittent alternating with a
+    growing intermittent share to 8 cm, intermittent only (some unstable) to 9.5 cm."""
+    parts = [(3.0, ["unstable"]), (3.1, ["intermittent"]), (4.0, ["unstable"]),
+             (5.0, ["continuous"]), (5.1, ["intermittent"]), (6.0, ["continuous"]),
+             (7.0, ["continuous"] * 7 + ["intermittent"] * 3), (8.0, ["continuous"] * 4 + ["intermittent"] * 6),
+             (9.5, ["intermittent"] * 9 + ["unstable"])]
+    r, labels = _planted_labels(parts)
+    settled = np.ones(r.size, bool)
+    got = by_radius.share_radii(r, labels, settled)
+    assert abs(got["r1"] - 4.0) < 0.3              # the first centre whose window is half continuous
+    assert abs(got["r2"] - 6.0) < 0.3              # not 5.0: the single front there is too small a share
+    assert abs(got["r3"] - 8.0) < 0.3
+    assert abs(got["window_cm"] - 2.0) < 0.4 and got["window_continuous"] > 0.9 and not got["window_open"]
+    # the first intermittent sample after r1 (observe.regimes) falls on the single front
+    old = regimes.transition_radii(np.arange(r.size) * 0.2, r, list(labels), window_s=10.0)
+    assert abs(old["r2"] - 5.0) < 0.01
+
+
+def test_share_radii_without_a_continuous_window_give_a_direct_transition():
+    """Unstable (a few short continuous spells) to 7 cm, then intermittent takes over: no r1,
+    a window of width 0, r2 at the takeover; the run ends while the intermittent share is still
+    mixed with continuous spells, so r3 is censored (NaN)."""
+    parts = [(7.0, ["unstable"] * 17 + ["continuous"] * 3), (8.5, ["intermittent"] * 6 + ["continuous"] * 4)]
+    r, labels = _planted_labels(parts)
+    got = by_radius.share_radii(r, labels, np.ones(r.size, bool))
+    assert np.isnan(got["r1"]) and got["window_cm"] == 0.0
+    assert abs(got["r2"] - 7.0) < 0.3
+    assert np.isnan(got["r3"])
+    assert got["longest_continuous_cm"] == 0.0
