@@ -43,7 +43,8 @@ the centres ``STEP_CM`` apart and their windows inside the history:
   river's first continuous sample where there is no r1, from the start where there is none of
   those either: a direct transition) whose window is intermittent in at least
   ``INTERMITTENT_MIN`` (0.25) of its samples, and the samples from its window's start to
-  ``R2_HOLD_CM`` (1 cm) past it, or to the end of the history if that comes first, are too;
+  ``R2_HOLD_CM`` (1 cm) past it, or to the end of the history if that comes first, are too
+  (samples before r1, or the onset, left out of both);
   so one front, which labels one classifier window (10 s) intermittent, sets r2 only where
   10 s is a quarter of the time the pile takes to grow 1.25 cm;
 - **r3** (P3 -> P4, intermittent only): the first centre from r2 on from which the continuous
@@ -226,31 +227,37 @@ def _first_r1(centre, continuous, hold_cm: float) -> float:
 
 
 def share_radii(radius_cm, labels, settled, window_cm: float = WINDOW_CM, step_cm: float = STEP_CM,
-                r2_min: float = INTERMITTENT_MIN, r2_hold_cm: float = R2_HOLD_CM) -> dict:
+                r1_hold_cm: float = R1_HOLD_CM, r2_min: float = INTERMITTENT_MIN,
+                r2_hold_cm: float = R2_HOLD_CM) -> dict:
     """r1, r2, r3 (cm), the continuous window's width and continuous share, read from the regime
     shares over a sliding radius window (the module's docstring states the definitions).
 
     NaN where the history does not get there; ``r3`` NaN too where the run ends before the
     continuous share has stayed gone for a window; ``window_cm`` of the result 0 where there
-    is no r1, and measured to the end of the history where there is no r2 (``window_open``).
+    is no r1, and measured to the end of the history where there is no r2 (``window_open``);
+    ``longest_continuous_from`` / ``_cm``: the longest stretch of centres with a continuous
+    majority, whatever its length. ``r1_hold_cm``, ``r2_min`` and ``r2_hold_cm`` replace
+    ``R1_HOLD_CM``, ``INTERMITTENT_MIN`` and ``R2_HOLD_CM`` (to read the radii's sensitivity).
     """
     r, lab, ok = np.asarray(radius_cm, float), np.asarray(labels), np.asarray(settled, bool)
     prof = regime_profile(r, lab, ok, window_cm, step_cm)
-    centre, cont, inter = prof["centre"], prof["continuous"], prof["intermittent"]
+    centre, cont = prof["centre"], prof["continuous"]
     out = {"r1": math.nan, "r2": math.nan, "r3": math.nan, "window_cm": 0.0, "window_continuous": math.nan,
            "window_open": False, "longest_continuous_from": math.nan, "longest_continuous_cm": 0.0}
     if centre.size == 0:
         return out
     out["longest_continuous_from"], out["longest_continuous_cm"] = longest_majority(centre, cont)
-    r1 = _first_r1(centre, cont, R1_HOLD_CM)
+    r1 = _first_r1(centre, cont, r1_hold_cm)
     cont_any = np.nonzero(ok & (lab == "continuous"))[0]
     start = r1 if np.isfinite(r1) else (float(r[cont_any[0]]) if cont_any.size else -math.inf)
     rs, ls = r[ok], lab[ok]
     r2 = math.nan
-    for k in np.nonzero((centre >= start - 1e-9) & (inter >= r2_min))[0]:
-        c = centre[k]
-        ahead = (rs >= c - window_cm / 2) & (rs <= c + r2_hold_cm)
-        if np.mean(ls[ahead] == "intermittent") >= r2_min:
+    inter = ls == "intermittent"
+    for c in centre[centre >= start - 1e-9]:
+        # only samples from r1 (or the onset) on: the window at r1 reaches back into the unstable start
+        first = rs >= max(c - window_cm / 2, start)
+        window, ahead = first & (rs <= c + window_cm / 2), first & (rs <= c + r2_hold_cm)
+        if inter[window].mean() >= r2_min and inter[ahead].mean() >= r2_min:
             r2 = float(c)
             break
     r3 = math.nan
@@ -554,6 +561,9 @@ def draw_flux(results: list[tuple[str, dict]], png: str) -> None:
         for key, (name, colour, marker) in marks.items():
             if np.isfinite(tot[key]):
                 ax.plot(tot[key], y, marker, color=colour, ms=8, mec="white", label=name if y == 0 else None)
+        if np.isfinite(tot["old_r2"]):
+            ax.plot(tot["old_r2"], y, "x", color="k", ms=6,
+                    label="first intermittent sample after the first continuous window (old r2)" if y == 0 else None)
         if tot["window_cm"] > 0:
             ax.plot([tot["r1"], tot["r1"] + tot["window_cm"]], [y + 0.45] * 2, "-", color="tab:blue", lw=3,
                     label="continuous window [r1, r2)" if not ax.get_legend_handles_labels()[1].count(
