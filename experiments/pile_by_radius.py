@@ -548,7 +548,7 @@ def draw_flux(results: list[tuple[str, dict]], png: str) -> None:
     from ca_river.experiments.phase_diagram import COLOURS
 
     order = sorted(results, key=lambda item: (item[1]["flux"], item[1]["seed"]))
-    fig, ax = plt.subplots(figsize=(9.0, 0.55 * len(order) + 1.6))
+    fig, ax = plt.subplots(figsize=(9.0, 0.55 * len(order) + 2.2))
     marks = {"r1": ("r1", "k", "o"), "r2": ("r2", "tab:red", "s"), "r3": ("r3", "darkred", "^")}
     for y, (_, tot) in enumerate(order):
         prof = tot["profile"]
@@ -563,7 +563,7 @@ def draw_flux(results: list[tuple[str, dict]], png: str) -> None:
                 ax.plot(tot[key], y, marker, color=colour, ms=8, mec="white", label=name if y == 0 else None)
         if np.isfinite(tot["old_r2"]):
             ax.plot(tot["old_r2"], y, "x", color="k", ms=6,
-                    label="first intermittent sample after the first continuous window (old r2)" if y == 0 else None)
+                    label="old r2 (transition_radii)" if y == 0 else None)
         if tot["window_cm"] > 0:
             ax.plot([tot["r1"], tot["r1"] + tot["window_cm"]], [y + 0.45] * 2, "-", color="tab:blue", lw=3,
                     label="continuous window [r1, r2)" if not ax.get_legend_handles_labels()[1].count(
@@ -573,9 +573,10 @@ def draw_flux(results: list[tuple[str, dict]], png: str) -> None:
     ax.set_xlabel("pile radius r (cm)")
     ax.set_ylabel("flux F (cm$^3$/s), grown piles")
     ax.set_ylim(-0.6, len(order) - 0.3)
+    ax.set_xlim(1.5, 9.0)
     ax.set_title(f"regime shares over a {WINDOW_CM:g}-cm radius window (default model, 22 cm table, 500 cm$^3$)",
                  fontsize=9)
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4, frameon=False)
     fig.tight_layout()
     fig.savefig(png, dpi=80)
 
