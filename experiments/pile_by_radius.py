@@ -236,17 +236,20 @@ def share_radii(radius_cm, labels, settled, window_cm: float = WINDOW_CM, step_c
     continuous share has stayed gone for a window; ``window_cm`` of the result 0 where there
     is no r1, and measured to the end of the history where there is no r2 (``window_open``);
     ``longest_continuous_from`` / ``_cm``: the longest stretch of centres with a continuous
-    majority, whatever its length. ``r1_hold_cm``, ``r2_min`` and ``r2_hold_cm`` replace
+    majority, whatever its length; ``continuous_max``: the largest continuous share of a
+    window. ``r1_hold_cm``, ``r2_min`` and ``r2_hold_cm`` replace
     ``R1_HOLD_CM``, ``INTERMITTENT_MIN`` and ``R2_HOLD_CM`` (to read the radii's sensitivity).
     """
     r, lab, ok = np.asarray(radius_cm, float), np.asarray(labels), np.asarray(settled, bool)
     prof = regime_profile(r, lab, ok, window_cm, step_cm)
     centre, cont = prof["centre"], prof["continuous"]
     out = {"r1": math.nan, "r2": math.nan, "r3": math.nan, "window_cm": 0.0, "window_continuous": math.nan,
-           "window_open": False, "longest_continuous_from": math.nan, "longest_continuous_cm": 0.0}
+           "window_open": False, "longest_continuous_from": math.nan, "longest_continuous_cm": 0.0,
+           "continuous_max": math.nan}
     if centre.size == 0:
         return out
     out["longest_continuous_from"], out["longest_continuous_cm"] = longest_majority(centre, cont)
+    out["continuous_max"] = float(cont.max())
     r1 = _first_r1(centre, cont, r1_hold_cm)
     cont_any = np.nonzero(ok & (lab == "continuous"))[0]
     start = r1 if np.isfinite(r1) else (float(r[cont_any[0]]) if cont_any.size else -math.inf)
@@ -516,10 +519,11 @@ def draw(results: list[tuple[str, list[dict], Path | None]], png: str) -> None:
     fig.savefig(png, dpi=70)
 
 
-CSV_FIELDS = ("flux_cm3_s", "seed", "final_r_cm", "r1_cm", "r2_cm", "r3_cm", "window_cm", "window_continuous",
-              "window_open", "longest_continuous_from_cm", "longest_continuous_cm", "old_r1_cm", "old_r2_cm",
-              "old_r3_cm") + tuple(f"intermittent_{lo}_{lo + 1}cm" for lo in range(*CSV_BINS_CM)) + (
-              "fronts", "turns_after_onset", "turns_one_way", "run", "command")
+CSV_FIELDS = ("flux_cm3_s", "seed", "final_r_cm", "onset_r_cm", "r1_cm", "r2_cm", "r3_cm", "window_cm",
+              "window_continuous", "window_open", "longest_continuous_from_cm", "longest_continuous_cm",
+              "continuous_max", "old_r1_cm", "old_r2_cm", "old_r3_cm") + tuple(
+              f"intermittent_{lo}_{lo + 1}cm" for lo in range(*CSV_BINS_CM)) + (
+              "quiet", "fronts", "turns_after_onset", "turns_one_way", "run", "command")
 
 
 def write_csv(path: str, results: list[tuple[str, dict]]) -> None:
@@ -533,10 +537,11 @@ def write_csv(path: str, results: list[tuple[str, dict]]) -> None:
         for run, tot in sorted(results, key=lambda item: (item[1]["flux"], item[1]["seed"])):
             bins = [tot["intermittent_by_cm"].get(lo, math.nan) for lo in range(*CSV_BINS_CM)]
             out.writerow([fmt(v) for v in (
-                f"{tot['flux']:g}", tot["seed"], tot["final_r"], tot["r1"], tot["r2"], tot["r3"], tot["window_cm"],
-                tot["window_continuous"], int(tot["window_open"]), tot["longest_continuous_from"],
-                tot["longest_continuous_cm"], tot["old_r1"], tot["old_r2"], tot["old_r3"], *bins, tot["fronts"],
-                tot["turns_after_onset"], tot["turns_one_way"], run, tot["command"])])
+                f"{tot['flux']:g}", tot["seed"], tot["final_r"], tot["onset_r"], tot["r1"], tot["r2"], tot["r3"],
+                tot["window_cm"], tot["window_continuous"], int(tot["window_open"]), tot["longest_continuous_from"],
+                tot["longest_continuous_cm"], tot["continuous_max"], tot["old_r1"], tot["old_r2"], tot["old_r3"],
+                *bins, tot["quiet"], tot["fronts"], tot["turns_after_onset"], tot["turns_one_way"], run,
+                tot["command"])])
 
 
 def draw_flux(results: list[tuple[str, dict]], png: str) -> None:
@@ -603,7 +608,8 @@ def main(argv=None) -> None:
               f"{tot['old_r2']:.2f} / {tot['old_r3']:.2f}); continuous window {tot['window_cm']:.2f} cm"
               f"{' (to the end)' if tot['window_open'] else ''}, continuous share {tot['window_continuous']:.2f}; "
               f"longest continuous-majority stretch {tot['longest_continuous_cm']:.2f} cm from "
-              f"{tot['longest_continuous_from']:.2f}; turns after onset {tot['turns_after_onset']:+.2f}, "
+              f"{tot['longest_continuous_from']:.2f}, largest continuous share of a window "
+              f"{tot['continuous_max']:.2f}; turns after onset {tot['turns_after_onset']:+.2f}, "
               f"one way {tot['turns_one_way']:+.2f}; fronts {tot['fronts']}; "
               f"quiet {tot['quiet']:.3f}; shares cont/unst/interm {tot['continuous']:.2f} / {tot['unstable']:.2f} / "
               f"{tot['intermittent']:.2f}; |omega| ~ r^{tot['omega_exponent']:.2f} (continuous bins after onset)")
