@@ -416,7 +416,8 @@ def run_command(scene: dict) -> str:
     keys = {"run.seed": scene["run"]["seed"], "run.duration_s": scene["run"]["duration_s"],
             "lattice.size_cm": scene["lattice"]["size_cm"], "run.snapshot_every_s": scene["run"]["snapshot_every_s"],
             "run.sample_every_s": scene["run"]["sample_every_s"], "source.flux_cm3_s": scene["source"]["flux_cm3_s"]}
-    sets = " ".join(f"--set {key}={val:g}" for key, val in keys.items())
+    exact = lambda val: f"{val:g}" if float(val).is_integer() else repr(float(val))      # 333.3333333333333 s
+    sets = " ".join(f"--set {key}={exact(val)}" for key, val in keys.items())
     return f"python -m ca_river.cli run river --threads 1 --quiet --out RUN {sets}"
 
 
