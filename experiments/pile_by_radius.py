@@ -395,7 +395,8 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
                                     for lo in range(CSV_BINS_CM[0], CSV_BINS_CM[1])
                                     if (sel := settled & (r >= lo) & (r < lo + 1)).any()}
     totals.update(turns_of(t, r, ts["river_azimuth_deg"], labels))
-    totals.update(flux=flux, seed=scene["run"]["seed"], command=run_command(scene))
+    totals.update(flux=flux, seed=scene["run"]["seed"], command=run_command(scene),
+                  poured_cm3=flux * min(scene["run"]["duration_s"], scene["source"]["pour_s"]))
     return rows, totals
 
 
@@ -520,11 +521,16 @@ def draw(results: list[tuple[str, list[dict], Path | None]], png: str) -> None:
     fig.savefig(png, dpi=70)
 
 
-CSV_FIELDS = ("flux_cm3_s", "seed", "final_r_cm", "onset_r_cm", "r1_cm", "r2_cm", "r3_cm", "window_cm",
+CSV_FIELDS = ("flux_cm3_s", "seed", "poured_cm3", "final_r_cm", "onset_r_cm", "r1_cm", "r2_cm", "r3_cm", "window_cm",
               "window_continuous", "window_open", "longest_continuous_from_cm", "longest_continuous_cm",
               "continuous_max", "old_r1_cm", "old_r2_cm", "old_r3_cm") + tuple(
               f"intermittent_{lo}_{lo + 1}cm" for lo in range(*CSV_BINS_CM)) + (
               "quiet", "fronts", "turns_after_onset", "turns_one_way", "run", "command")
+
+
+def _by_flux(item: tuple[str, dict]) -> tuple:
+    """Sort key of a (run, totals) pair: flux, seed, poured volume."""
+    return item[1]["flux"], item[1]["seed"], item[1]["poured_cm3"]
 
 
 def write_csv(path: str, results: list[tuple[str, dict]]) -> None:
@@ -535,11 +541,11 @@ def write_csv(path: str, results: list[tuple[str, dict]]) -> None:
     with open(path, "w", newline="") as fh:
         out = csv.writer(fh)
         out.writerow(CSV_FIELDS)
-        for run, tot in sorted(results, key=lambda item: (item[1]["flux"], item[1]["seed"])):
+        for run, tot in sorted(results, key=_by_flux):
             bins = [tot["intermittent_by_cm"].get(lo, math.nan) for lo in range(*CSV_BINS_CM)]
             out.writerow([fmt(v) for v in (
-                f"{tot['flux']:g}", tot["seed"], tot["final_r"], tot["onset_r"], tot["r1"], tot["r2"], tot["r3"],
-                tot["window_cm"], tot["window_continuous"], int(tot["window_open"]), tot["longest_continuous_from"],
+                f"{tot['flux']:g}", tot["seed"], f"{tot['poured_cm3']:.0f}", tot["final_r"], tot["onset_r"],
+                tot["r1"], tot["r2"], tot["r3"], tot["window_cm"], tot["window_continuous"], int(tot["window_open"]), tot["longest_continuous_from"],
                 tot["longest_continuous_cm"], tot["continuous_max"], tot["old_r1"], tot["old_r2"], tot["old_r3"],
                 *bins, tot["quiet"], tot["fronts"], tot["turns_after_onset"], tot["turns_one_way"], run,
                 tot["command"])])
@@ -553,7 +559,7 @@ def draw_flux(results: list[tuple[str, dict]], png: str) -> None:
     import matplotlib.pyplot as plt
     from ca_river.experiments.phase_diagram import COLOURS
 
-    order = sorted(results, key=lambda item: (item[1]["flux"], item[1]["seed"]))
+    order = sorted(results, key=_by_flux)
     fig, ax = plt.subplots(figsize=(9.0, 0.55 * len(order) + 2.2))
     marks = {"r1": ("r1", "k", "o"), "r2": ("r2", "tab:red", "s"), "r3": ("r3", "darkred", "^")}
     for y, (_, tot) in enumerate(order):
@@ -575,12 +581,13 @@ def draw_flux(results: list[tuple[str, dict]], png: str) -> None:
                     label="continuous window [r1, r2)" if not ax.get_legend_handles_labels()[1].count(
                         "continuous window [r1, r2)") else None)
     ax.set_yticks(range(len(order)))
-    ax.set_yticklabels([f"F = {tot['flux']:g}, seed {tot['seed']}" for _, tot in order])
+    ax.set_yticklabels([f"F = {tot['flux']:g}, seed {tot['seed']} ({tot['poured_cm3']:.0f} cm$^3$)"
+                        for _, tot in order])
     ax.set_xlabel("pile radius r (cm)")
     ax.set_ylabel("flux F (cm$^3$/s), grown piles")
     ax.set_ylim(-0.6, len(order) - 0.3)
     ax.set_xlim(1.5, 9.0)
-    ax.set_title(f"regime shares over a {WINDOW_CM:g}-cm radius window (default model, 22 cm table, 500 cm$^3$)",
+    ax.set_title(f"regime shares over a {WINDOW_CM:g}-cm radius window (the labels of observe.regimes)",
                  fontsize=9)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4, frameon=False)
     fig.tight_layout()
