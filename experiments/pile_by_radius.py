@@ -586,7 +586,7 @@ def draw_flux(results: list[tuple[str, dict]], png: str) -> None:
     ax.set_xlabel("pile radius r (cm)")
     ax.set_ylabel("flux F (cm$^3$/s), grown piles")
     ax.set_ylim(-0.6, len(order) - 0.3)
-    ax.set_xlim(1.5, 9.0)
+    ax.set_xlim(1.5, max(9.0, max(tot["final_r"] for _, tot in order) + 0.2))
     ax.set_title(f"regime shares over a {WINDOW_CM:g}-cm radius window (the labels of observe.regimes)",
                  fontsize=9)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4, frameon=False)
