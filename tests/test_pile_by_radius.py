@@ -105,3 +105,25 @@ def test_share_radii_without_a_continuous_window_give_a_direct_transition():
     assert abs(got["r2"] - 7.0) < 0.3
     assert np.isnan(got["r3"])
     assert got["longest_continuous_cm"] == 0.0
+
+
+def test_csv_and_flux_figure_carry_each_runs_radii(tmp_path):
+    """The csv lists the runs by flux with their radii (blank where NaN); the flux figure is written."""
+    import csv
+
+    r, labels = _planted_labels([(4.0, ["unstable"]), (6.0, ["continuous"]), (8.0, ["intermittent"])])
+    prof = by_radius.regime_profile(r, labels, np.ones(r.size, bool))
+    base = {"profile": prof, "final_r": 8.0, "onset_r": 4.0, "old_r1": 4.0, "old_r2": 6.0, "old_r3": 6.0,
+            "intermittent_by_cm": {6: 1.0}, "quiet": 0.1, "fronts": 3, "turns_after_onset": 2.0,
+            "turns_one_way": 2.0, "command": "cmd", "seed": 3, "poured_cm3": 500.0}
+    high = dict(base, flux=2.0, **by_radius.share_radii(r, np.where(labels == "continuous", "unstable", labels),
+                                                         np.ones(r.size, bool)))
+    low = dict(base, flux=0.5, **by_radius.share_radii(r, labels, np.ones(r.size, bool)))
+    by_radius.write_csv(str(tmp_path / "piles.csv"), [("high", high), ("low", low)])
+    rows = list(csv.DictReader(open(tmp_path / "piles.csv")))
+    assert [row["flux_cm3_s"] for row in rows] == ["0.5", "2"]
+    assert abs(float(rows[0]["r1_cm"]) - 4.0) < 0.3 and abs(float(rows[0]["r2_cm"]) - 6.0) < 0.3
+    assert rows[1]["r1_cm"] == "" and float(rows[1]["window_cm"]) == 0.0
+    assert rows[0]["intermittent_6_7cm"] == "1.000" and rows[0]["intermittent_5_6cm"] == ""
+    by_radius.draw_flux([("high", high), ("low", low)], str(tmp_path / "flux.png"))
+    assert (tmp_path / "flux.png").stat().st_size > 1000
