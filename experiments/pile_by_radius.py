@@ -72,6 +72,8 @@ from pathlib import Path
 import numpy as np
 
 from ca_river.observe import regimes
+from ca_river.observe.regimes import (STEP_CM, WINDOW_CM, regime_profile,  # noqa: F401 (the tests use them here)
+                                       share_radii)
 from ca_river.observe.observables import footprint_radius_cm
 from ca_river.observe.river import turns_after_onset
 from ca_river.running.rundir import RunDir
@@ -154,129 +156,6 @@ def net_turns(azimuth_deg) -> float:
     a = np.asarray(azimuth_deg, float)
     a = a[np.isfinite(a)]
     return float(a[-1] - a[0]) / 360.0 if a.size > 1 else 0.0
-
-
-WINDOW_CM = 0.5                  # the sliding radius window of the regime shares
-STEP_CM = 0.05                   # spacing of its centres
-CONTINUOUS_MIN = 0.5             # r1: the continuous river holds the majority of a window ...
-R1_HOLD_CM = 0.5                 # ... at every centre over this much radius
-INTERMITTENT_MIN = 0.25          # r2: a quarter of the samples intermittent ...
-R2_HOLD_CM = 1.0                 # ... in the window and from it to this far past the centre
-CONTINUOUS_GONE = 0.05           # r3: the continuous share at most this, to the end
-
-
-def regime_profile(radius_cm, labels, settled, window_cm: float = WINDOW_CM,
-                   step_cm: float = STEP_CM) -> dict:
-    """Each label's share over the settled samples within ``window_cm / 2`` of each centre.
-
-    The centres are ``step_cm`` apart, the first and last ``window_cm / 2`` inside the
-    settled history's radii; a centre whose window holds no sample is left out.
-
-    Examples
-    --------
-    >>> r = np.linspace(1.0, 3.0, 201)
-    >>> lab = np.where(r < 2.0, "unstable", "continuous")
-    >>> prof = regime_profile(r, lab, np.ones(r.size, bool), window_cm=0.5, step_cm=0.25)
-    >>> [float(round(c, 2)) for c in prof["centre"]], [float(round(v, 2)) for v in prof["continuous"]]
-    ([1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75], [0.0, 0.0, 0.02, 0.51, 1.0, 1.0, 1.0])
-    """
-    r, lab, ok = np.asarray(radius_cm, float), np.asarray(labels), np.asarray(settled, bool)
-    r, lab = r[ok], lab[ok]
-    half = window_cm / 2
-    n = int(math.floor((r.max() - r.min() - window_cm) / step_cm + 1e-9)) + 1 if r.size else 0
-    centres = [float(r.min() + half + k * step_cm) for k in range(max(n, 0))]
-    prof = {"centre": [], **{name: [] for name in regimes.LABELS}}
-    for c in centres:
-        inside = lab[np.abs(r - c) <= half + 1e-12]
-        if inside.size == 0:
-            continue
-        prof["centre"].append(c)
-        for name in regimes.LABELS:
-            prof[name].append(float(np.mean(inside == name)))
-    return {key: np.asarray(val, float) for key, val in prof.items()}
-
-
-def longest_majority(centre, share, floor: float = CONTINUOUS_MIN) -> tuple[float, float]:
-    """(start, length in cm) of the longest run of centres whose share is at least ``floor``
-    (length 0 for a single centre; NaN, 0 where there is none).
-
-    Examples
-    --------
-    >>> longest_majority(np.arange(6) * 0.1, np.array([0.6, 0.2, 0.7, 0.8, 0.9, 0.1]))
-    (0.2, 0.2)
-    """
-    best, run_start = (math.nan, 0.0), None
-    for k, c in enumerate(centre):
-        if share[k] >= floor:
-            run_start = k if run_start is None else run_start
-            length = float(centre[k] - centre[run_start])
-            if math.isnan(best[0]) or length > best[1] + 1e-9:
-                best = (round(float(centre[run_start]), 9), round(length, 9))
-        else:
-            run_start = None
-    return best
-
-
-def _first_r1(centre, continuous, hold_cm: float) -> float:
-    """The first centre from which the continuous share stays at least CONTINUOUS_MIN for hold_cm."""
-    for k, c in enumerate(centre):
-        stretch = (centre >= c - 1e-9) & (centre <= c + hold_cm + 1e-9)
-        if centre[-1] >= c + hold_cm - 1e-9 and (continuous[stretch] >= CONTINUOUS_MIN).all():
-            return float(c)
-    return math.nan
-
-
-def share_radii(radius_cm, labels, settled, window_cm: float = WINDOW_CM, step_cm: float = STEP_CM,
-                r1_hold_cm: float = R1_HOLD_CM, r2_min: float = INTERMITTENT_MIN,
-                r2_hold_cm: float = R2_HOLD_CM) -> dict:
-    """r1, r2, r3 (cm), the continuous window's width and continuous share, read from the regime
-    shares over a sliding radius window (the module's docstring states the definitions).
-
-    NaN where the history does not get there; ``r3`` NaN too where the run ends before the
-    continuous share has stayed gone for a window; ``window_cm`` of the result 0 where there
-    is no r1, and measured to the end of the history where there is no r2 (``window_open``);
-    ``longest_continuous_from`` / ``_cm``: the longest stretch of centres with a continuous
-    majority, whatever its length; ``continuous_max``: the largest continuous share of a
-    window. ``r1_hold_cm``, ``r2_min`` and ``r2_hold_cm`` replace
-    ``R1_HOLD_CM``, ``INTERMITTENT_MIN`` and ``R2_HOLD_CM`` (to read the radii's sensitivity).
-    """
-    r, lab, ok = np.asarray(radius_cm, float), np.asarray(labels), np.asarray(settled, bool)
-    prof = regime_profile(r, lab, ok, window_cm, step_cm)
-    centre, cont = prof["centre"], prof["continuous"]
-    out = {"r1": math.nan, "r2": math.nan, "r3": math.nan, "window_cm": 0.0, "window_continuous": math.nan,
-           "window_open": False, "longest_continuous_from": math.nan, "longest_continuous_cm": 0.0,
-           "continuous_max": math.nan}
-    if centre.size == 0:
-        return out
-    out["longest_continuous_from"], out["longest_continuous_cm"] = longest_majority(centre, cont)
-    out["continuous_max"] = float(cont.max())
-    r1 = _first_r1(centre, cont, r1_hold_cm)
-    cont_any = np.nonzero(ok & (lab == "continuous"))[0]
-    start = r1 if np.isfinite(r1) else (float(r[cont_any[0]]) if cont_any.size else -math.inf)
-    rs, ls = r[ok], lab[ok]
-    r2 = math.nan
-    inter = ls == "intermittent"
-    for c in centre[centre >= start - 1e-9]:
-        # only samples from r1 (or the onset) on: the window at r1 reaches back into the unstable start
-        first = rs >= max(c - window_cm / 2, start)
-        window, ahead = first & (rs <= c + window_cm / 2), first & (rs <= c + r2_hold_cm)
-        if inter[window].mean() >= r2_min and inter[ahead].mean() >= r2_min:
-            r2 = float(c)
-            break
-    r3 = math.nan
-    if np.isfinite(r2):
-        gone = cont <= CONTINUOUS_GONE
-        for k in np.nonzero(centre >= r2 - 1e-9)[0]:
-            if gone[k:].all():
-                r3 = float(centre[k]) if centre[-1] - centre[k] >= window_cm - 1e-9 else math.nan
-                break
-    out.update(r1=r1, r2=r2, r3=r3)
-    if np.isfinite(r1):
-        end = r2 if np.isfinite(r2) else float(rs.max())
-        inside = (rs >= r1) & (rs < end) if end > r1 else np.zeros(rs.size, bool)
-        out.update(window_cm=max(end - r1, 0.0), window_open=not np.isfinite(r2),
-                   window_continuous=float(np.mean(ls[inside] == "continuous")) if inside.any() else math.nan)
-    return out
 
 
 def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled, dx_cm: float,

@@ -1,11 +1,14 @@
 """``ca-river experiment phase-diagram``: the river's regimes over flux and pile radius (the paper's Fig. 1).
 
 For each flux F, BCII piles of the model are grown with several seeds through
-the sweep runner until the mass balance r(t) = (3 F t / (pi tan Phi0))^(1/3) reaches a
-target radius (a share of the table's half-side, capped in time). Each run's history is
+the sweep runner: in the full plan every pile receives the same volume (500 cm^3, so
+r = (3 V / (pi tan Phi0))^(1/3) = 8.6 cm, the paper's intermittent pile, on a 22 cm table),
+in ``--fast`` until the mass balance r(t) = (3 F t / (pi tan Phi0))^(1/3) reaches a share
+of the table's half-side (capped in time). Each run's history is
 labelled again from its ``timeseries.csv`` (:func:`ca_river.observe.regimes.classify` with the
 stop-up front criterion, so a changed criterion needs no new run), which gives r1, r2
-and r3 (:func:`ca_river.observe.regimes.transition_radii`). Written into ``--out``:
+and r3 from the regime shares over a sliding radius window
+(:func:`ca_river.observe.regimes.share_radii`: one stop-up front does not set r2). Written into ``--out``:
 
 - ``phase_diagram.csv``: ``flux_cm3_s, seed, r1_cm, r2_cm, r3_cm`` (empty where a line
   does not exist in that run);
@@ -55,23 +58,30 @@ PAPER = {"f_star_cm3_s": 1.0,                       # P5: no stable continuous r
 class Plan:
     """What the experiment runs: fluxes, seeds, the table and how far each pile grows."""
 
-    fluxes: tuple = (0.25, 0.5, 1.0, 2.0)
-    seeds: tuple = (1, 2)
-    size_cm: float = 16.0
+    # F = 0.25 is left out: at the default cell its jet runs in the saltation rule's fast state (3.4 speed-cap
+    # hits a step, the flank flattened; docs/model.md, 'The saltation rule has two states').
+    fluxes: tuple = (0.5, 1.0, 1.5, 2.0)
+    seeds: tuple = (3, 4)
+    size_cm: float = 22.0
     dx_cm: float = 0.1
-    target_frac: float = 0.9            # grow until the mass-balance radius is this share of the half-side
-    max_duration_s: float = 800.0
+    volume_cm3: float | None = 500.0    # grow every pile to this volume (cm^3); None: to target_frac
+    target_frac: float = 0.9            # without a volume: grow until the mass-balance radius is this share of the half-side
+    max_duration_s: float = 2000.0
     sample_every_s: float = 0.2
     snapshot_every_s: float = 5.0
     extra: dict = field(default_factory=dict)
 
     def duration_s(self, flux: float, phi0_deg: float) -> float:
-        """Time for the mass-balance radius of a pile of rest angle ``phi0_deg`` to reach the
-        target radius at ``flux`` (capped).
+        """Time (s) to pour the plan's volume at ``flux``, or for the mass-balance radius of a pile of
+        rest angle ``phi0_deg`` to reach the target radius (capped at ``max_duration_s``).
 
         >>> FULL.duration_s(0.25, 36.5), FULL.duration_s(2.0, 36.5)
-        (800.0, 144.6)
+        (2000.0, 250.0)
+        >>> FAST.duration_s(0.5, 36.5), FAST.duration_s(2.0, 36.5)
+        (3.8, 1.0)
         """
+        if self.volume_cm3 is not None:
+            return float(min(self.max_duration_s, self.volume_cm3 / flux))
         r = self.target_frac * self.size_cm / 2.0
         t = math.pi * math.tan(math.radians(phi0_deg)) * r ** 3 / (3.0 * flux)
         return float(min(self.max_duration_s, round(t, 1)))
@@ -79,7 +89,7 @@ class Plan:
 
 FULL = Plan()
 FAST = Plan(fluxes=(0.5, 2.0),   # 3.0 is refused since issue 15 (a jet layer of 0.83 run-outs, more than 0.6)
-            seeds=(1,), size_cm=3.0, max_duration_s=4.0, sample_every_s=0.25,
+            seeds=(1,), size_cm=3.0, volume_cm3=None, max_duration_s=4.0, sample_every_s=0.25,
             snapshot_every_s=1.0)
 
 
@@ -144,12 +154,12 @@ def measure_run(run_dir: Path) -> dict:
     scene, ts = run.scene(), run.timeseries()
     labels, speeds = regimes.label_history(ts, scene)
     t, r = ts["time_s"], ts["radius_cm"]
-    radii = regimes.transition_radii(t, r, labels, window_s=scene["observe"]["river_window_s"] / 2)
+    settled = t - t[0] >= scene["observe"]["river_window_s"] / 2     # the first window has no settled label
+    radii = regimes.share_radii(r, labels, settled)
     fronts = speeds > 0
     starts = fronts & ~np.r_[False, fronts[:-1]]
     flowing = np.nan_to_num(ts["foot_flux_cm3"]) > 1e-4
     edges = np.arange(0.0, math.ceil(float(np.nanmax(r))) + 1.0, 1.0)
-    settled = t - t[0] >= scene["observe"]["river_window_s"] / 2     # the first window has no settled label
     snaps = run.snapshots()
     try:
         summary = run.summary()

@@ -202,9 +202,13 @@ def _p5(ev, scene):
                   ", ".join(sorted({f"{r['flux_cm3_s']:g}" for r in high})) + ")", "no stable river", None,
                   _column(high, "share_continuous"), "", "no_river_share",
                   reason="the plan has no flux above 1 cm^3/s"),
-            Check("runs with a stable river (an r2) at F below 1 cm^3/s", "a stable river below", None,
-                  [float(sum(_finite(r.get("r2_cm")) for r in low))] if low else [], "runs", "at_least_one",
-                  reason="the plan has no flux below 1 cm^3/s")]
+            Check("runs with a stable river (an r1) at F below 1 cm^3/s", "a stable river below", None,
+                  [float(sum(_finite(r.get("r1_cm")) for r in low))] if low else [], "runs", "at_least_one",
+                  reason="the plan has no flux below 1 cm^3/s"),
+            Check("runs at F above 1 cm^3/s that turn intermittent with no stable river before (an r2, no r1)",
+                  "the direct transition at R2", None,
+                  [float(sum(_finite(r.get("r2_cm")) and not _finite(r.get("r1_cm")) for r in high))] if high else [],
+                  "runs", "at_least_one", reason="the plan has no flux above 1 cm^3/s")]
 
 
 def _p6(ev, scene):

@@ -93,7 +93,8 @@ def plans(fast: bool) -> list[ExperimentPlan]:
                        "about 4 minutes" if fast else "about 25 minutes on 2 cores (7 piles of 300 s)"),
         ExperimentPlan("phase-diagram", "phase_diagram", "phase_diagram.csv", ("--fast",) if fast else (),
                        _grid(flux_cm3_s=pd.fluxes, seed=pd.seeds),
-                       "about a minute" if fast else "about 30 minutes on 2 cores"),
+                       "about a minute" if fast else
+                       "about 50 minutes on 2 cores (8 piles of 500 cm^3, 7-15 minutes each on one core)"),
         ExperimentPlan("hele-shaw", "hele_shaw", "hele_shaw.csv",
                        ("--fast", "--duration", "60") * fast +   # 60 s: the 20 s of --fast show no transition
                        ("--fluxes", join(hs_f), "--gaps", join(hs_w), "--seeds", join(hs_s)),
