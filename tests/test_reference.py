@@ -34,6 +34,8 @@ SCENES = {
     "no_river_terms": BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0",
                               "rules.erosion_per_s=0"],
     "erosion_without_thick": BASE + ["rules.thick_cm=0"],
+    # terms/source.py's landing ring (research, issue 15): the jet lands at saltation_cm, no flight field
+    "bcii_saltation_ring": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.saltation_ring=true"],
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],

@@ -6,11 +6,21 @@ cells nearest the impact point) by exact cumulative integer weights. With saltat
 grains bounce off radially outward at ``material.restitution`` sqrt(2 g
 ``source.drop_height_cm``) (capped at vmax) and fly ``material.saltation_cm`` before they
 may settle; the cell's velocity and flight are the mass-weighted means.
+
+With ``rules.saltation_ring`` (research term, issue 15) the grains have already flown: the
+jet's cells are those of the ring r in [R - a, R + a] about the impact point (R =
+``material.saltation_cm``, a = ``source.jet_radius_cm``), each weighted by its area inside
+the ring (:func:`ring_weights`, sampled on a sub-grid in cm, so the ring is the same at every
+cell size), and they land moving radially outward at the bounce speed, with no flight
+counter (the flight field does not exist).
 """
 
 
 import numpy as np
 import taichi as ti
+
+#: Sub-samples per cell side for the ring's cell areas (weights up to RING_SUB**2 per cell).
+RING_SUB = 32
 
 from ca_river.model.terms.intmath import sdiv, ti_sdiv
 
@@ -54,3 +64,31 @@ def pour(p, inject_before: int, inject_after: int, mobile, vel_x, vel_y, flight)
         flight[ci, cj] = (old * flight[ci, cj] + add * p.flight_steps) // tot
     mobile[ci, cj] = tot
     return int(add.sum())
+
+
+def ring_weights(di, dj, dx_cm: float, inner_cm: float, outer_cm: float, flat_j: bool = False) -> np.ndarray:
+    """Each cell's area inside the ring ``inner_cm <= r <= outer_cm``, in 1/RING_SUB**2 of a cell.
+
+    ``di``, ``dj``: the cells' centres from the impact point, in cells. The area is counted
+    on a RING_SUB x RING_SUB sub-grid of each cell, in cm, so the ring's total area (and the
+    flux density on it) does not depend on the cell size. ``flat_j``: a line source (the
+    Hele-Shaw cell's gap), distances along i only, so a cell's weight is its length inside
+    the two segments.
+
+    Examples
+    --------
+    >>> ii, jj = np.meshgrid(np.arange(-20, 21), np.arange(-20, 21), indexing="ij")
+    >>> w = ring_weights(ii, jj, 0.05, 0.45, 0.75)
+    >>> round(float(w.sum()) / RING_SUB**2 * 0.05**2 / (np.pi * (0.75**2 - 0.45**2)), 3)
+    1.0
+    """
+    sub = (np.arange(RING_SUB) + 0.5) / RING_SUB - 0.5
+    u = (np.asarray(di, dtype=np.float64)[..., None] + sub) * dx_cm
+    if flat_j:
+        r = np.abs(u)
+        inside = (r >= inner_cm) & (r <= outer_cm)
+        return inside.sum(axis=-1).astype(np.int64) * RING_SUB
+    v = (np.asarray(dj, dtype=np.float64)[..., None] + sub) * dx_cm
+    r = np.hypot(u[..., :, None], v[..., None, :])
+    inside = (r >= inner_cm) & (r <= outer_cm)
+    return inside.sum(axis=(-2, -1)).astype(np.int64)
