@@ -36,6 +36,10 @@ SCENES = {
     "erosion_without_thick": BASE + ["rules.thick_cm=0"],
     # terms/source.py's landing ring (research, issue 15): the jet lands at saltation_cm, no flight field
     "bcii_saltation_ring": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.saltation_ring=true"],
+    # terms/source.py: grains landing on a thick layer join it (research, issue 15)
+    "bcii_saltation_joins": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.saltation_joins=true"],
+    # terms/source.py: the jet's cells neither settle nor brake, no flight counter (research, issue 15)
+    "bcii_impact_zone": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.impact_zone=true"],
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
@@ -53,13 +57,14 @@ SCENES = {
     "bci_two_sizes_sorted": BASE + TWO_SIZES + ["boundary.kind=bci", "boundary.radius_cm=1",
                                                 "grains.sieve_cm=0", "grains.coarse_share=0.7"],
 }
-GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_friction_saltation",
+#: bcii_saltation_joins: random states only (on a grown pile the jet's layer is thick, so no grain flies)
+GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_friction_saltation", "bcii_saltation_joins",
                                                               "hele_shaw_two_sizes_saltation", "bci_two_sizes_sorted")]
 #: The scenes stepped from random states too.
 RANDOM_STATE_SCENES = ["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
                        "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes_saltation",
                        "bci_two_sizes_sorted", "hele_shaw_deposition_confined",
-                       "bcii_deposition_confined"]
+                       "bcii_deposition_confined", "bcii_saltation_joins", "bcii_impact_zone"]
 
 #: The engine's scratch fields, in the order the passes write them.
 _PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),

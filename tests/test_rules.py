@@ -101,6 +101,9 @@ def test_scene_compiles_only_what_it_enables():
     assert not hasattr(cell, "wall") and not cell.use_wall_friction and cell.counts_outflow
     assert build(SMALL + ["boundary.kind=hele_shaw", "boundary.wall_friction=0.2"]).use_wall_friction
     assert not hasattr(build(SMALL + ["rules.saltation_ring=true"]), "flight")   # the ring has no flight counter
+    assert not hasattr(full, "stirred")
+    zone = build(SMALL + ["rules.impact_zone=true"])   # the stirred jet cells replace the flight counter
+    assert hasattr(zone, "stirred") and not hasattr(zone, "flight")
 
 
 @pytest.mark.parametrize("boundary", [["boundary.kind=bcii"], ["boundary.kind=bci", "boundary.radius_cm=2"],

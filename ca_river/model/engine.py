@@ -56,7 +56,7 @@ from ca_river.model.terms.intmath import ti_dilute, ti_isqrt
 from ca_river.model.terms.rounding import ti_fractions, ti_shares
 from ca_river.model.terms.settling import ti_deposit, ti_is_thick, ti_settles, ti_settles_at
 from ca_river.model.terms.source import ti_pour
-from ca_river.model.terms import species
+from ca_river.model.terms import source, species
 from ca_river.model.terms.survey import ti_survey
 from ca_river.model.terms.transport import ti_heading, ti_weight
 
@@ -152,6 +152,7 @@ class EngineCore:
     def _flags(self, p: Params) -> None:
         """Which optional terms and fields this scene compiles."""
         self.use_flight = p.saltation
+        self.use_stirred = p.impact_zone
         self.use_noise = p.quenched_noise
         self.use_wall = p.wall is not None
         self.open_edge = p.boundary == "bcii"
@@ -172,6 +173,8 @@ class EngineCore:
         if self.use_flight:
             self.flight = _place(builder, ti.i32, n)
             self.flight2 = _place(builder, ti.i32, n)
+        if self.use_stirred:
+            self.stirred = _place(builder, ti.i32, n)   # rules.impact_zone: 1 on the jet's cells
         if self.use_noise:
             self.rest_slope = _place(builder, ti.i64, n)
         if self.use_wall:
@@ -215,6 +218,8 @@ class EngineCore:
         """The fields that do not start at zero: Phi0's scatter, the wall, the jet, the blocks."""
         if self.use_noise:
             self.rest_slope.from_numpy(p.rest_slope_field)
+        if self.use_stirred:
+            self.stirred.from_numpy(source.stirred_cells(p).astype(np.int32))
         if self.use_wall:
             self.wall.from_numpy(p.wall)
         if self.use_skip:
@@ -237,6 +242,8 @@ class EngineCore:
         flying = False
         if ti.static(self.use_flight):
             flying = self.flight[i, j] > 0
+        if ti.static(self.use_stirred):   # rules.impact_zone: the jet keeps its cells' layer stirred
+            flying = flying or self.stirred[i, j] != 0
         return flying
 
     @ti.func

@@ -93,6 +93,8 @@ class Params:
     quenched_noise: bool
     skip_frozen: bool
     saltation_ring: bool = False      # the jet lands on the ring at saltation_cm (terms/source.py), no flight
+    saltation_joins: bool = False     # grains landing on a layer >= thick_quanta join it (terms/source.py)
+    impact_zone: bool = False         # the jet's cells neither settle nor brake, no flight counter (terms/source.py)
     mirror: bool = False              # the random fields reflected about the midline x = 0 (i -> nx - 1 - i)
     flow_exponent: int = 1
     erosion_q16: int = 0              # erosion per step (rules.erosion_per_s * dt), fixed point / 65536
@@ -184,7 +186,8 @@ def make_params(scene: dict) -> Params:
     pour_steps = src["pour_s"] / dt if math.isfinite(src["pour_s"]) else math.inf
     salt_on = rules["saltation"] and mat["saltation_cm"] > 0 and salt_cm_s > 0
     ring = salt_on and rules["saltation_ring"]
-    flight = round(mat["saltation_cm"] / salt_cm_s / dt) if salt_on and not ring else 0
+    zone = rules["saltation"] and rules["impact_zone"]
+    flight = round(mat["saltation_cm"] / salt_cm_s / dt) if salt_on and not (ring or zone) else 0
 
     p = Params(
         nx=nx, ny=ny, dx_cm=dx, q_cm=q_cm, dt_s=dt, quanta_volume_cm3=qvol,
@@ -203,7 +206,8 @@ def make_params(scene: dict) -> Params:
         thick_quanta=round(rules["thick_cm"] / q_cm), deposition_q16=erosion_q16(rules["deposition_per_s"], dt),
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
-        saltation=salt_on and flight > 0, saltation_ring=ring, quenched_noise=rules["quenched_noise_deg"] > 0,
+        saltation=salt_on and flight > 0, saltation_ring=ring, impact_zone=zone,
+        saltation_joins=salt_on and rules["saltation_joins"] and rules["thick_cm"] > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
@@ -277,7 +281,7 @@ def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float, ring
     p.jet_cells = cells.astype(np.int32)
     p.jet_weights = np.full(len(cells), 1000, dtype=np.int64)
     vel = np.zeros((len(cells), 2), dtype=np.int64)
-    if p.saltation:
+    if p.saltation or p.impact_zone:
         di = cells[:, 0] - ci
         dj = cells[:, 1] - cj
         d = np.hypot(di, dj)

@@ -89,6 +89,8 @@ class ReferenceStepper:
         zero = np.zeros(shape, dtype=np.int64)
         self.static, self.mobile, self.vel_x, self.vel_y = zero.copy(), zero.copy(), zero.copy(), zero.copy()
         self.flight = zero.copy() if self.use_flight else None
+        # rules.impact_zone (terms/source.py): the jet's cells, whose layer neither settles nor brakes
+        self.stirred = source.stirred_cells(p) if p.impact_zone else np.zeros(shape, dtype=bool)
         self.two_sizes = bool(p.two_sizes)
         if self.two_sizes:   # grains.two_sizes: the coarse quanta of layer, active layer and substrate
             self.mobile_c, self.active_c, self.sub_c = zero.copy(), zero.copy(), zero.copy()
@@ -221,7 +223,7 @@ class ReferenceStepper:
         joined = failing & (m > 0)
         layer = active & ~failing & (m > 0)
         slow = self.vel_x * self.vel_x + self.vel_y * self.vel_y <= p.stop_speed * p.stop_speed
-        landed = (self.flight <= 0) if self.use_flight else True
+        landed = ((self.flight <= 0) if self.use_flight else True) & ~self.stirred
         thick = settling.is_thick(p, m)
         at_rest = (self.vel_x == 0) & (self.vel_y == 0)
         stop = layer & slow & landed & self._settles(m, surface, steepest, rest, thick, at_rest)
@@ -250,7 +252,7 @@ class ReferenceStepper:
         weights, dropq, total = self._weights(h2 + m2, vx, vy)
         go = moving & (total > 0)
         speed = gravity.gained_speed(p, vx, vy, isqrt(vx * vx + vy * vy), surface, dropq)
-        flying = (self.flight > 0) if self.use_flight else np.zeros(self.shape, dtype=bool)
+        flying = ((self.flight > 0) if self.use_flight else np.zeros(self.shape, dtype=bool)) | self.stirred
         if coarse is None:
             loss = friction.brake(p, m2, rest, go)
         else:

@@ -13,6 +13,15 @@ jet's cells are those of the ring r in [R - a, R + a] about the impact point (R 
 the ring (:func:`ring_weights`, sampled on a sub-grid in cm, so the ring is the same at every
 cell size), and they land moving radially outward at the bounce speed, with no flight
 counter (the flight field does not exist).
+
+With ``rules.saltation_joins`` (research term, issue 15) grains landing on a rolling layer
+at least ``rules.thick_cm`` thick do not bounce: they join it with its velocity and bring
+no flight (the cell's flight is diluted by their mass); on a thinner layer they bounce as
+above.
+
+With ``rules.impact_zone`` (research term, issue 15) there is no flight counter: the rolling
+layer on the jet's cells (:func:`stirred_cells`) neither settles nor brakes, as a flying one
+(the falling grains keep it stirred), and the grains land there with the bounce velocity.
 """
 
 
@@ -36,10 +45,17 @@ def ti_pour(eng: ti.template(), k, inject_before, inject_after):
         old = ti.i64(eng.mobile[c])
         total = old + add
         v = eng.jet_vel[k]
-        eng.vel_x[c] = ti.cast(ti_sdiv(old * eng.vel_x[c] + add * v[0], total), ti.i32)
-        eng.vel_y[c] = ti.cast(ti_sdiv(old * eng.vel_y[c] + add * v[1], total), ti.i32)
-        if ti.static(eng.use_flight):
-            eng.flight[c] = ti.cast((old * eng.flight[c] + add * eng.kp.flight_steps[None]) // total, ti.i32)
+        joins = False
+        if ti.static(eng.kp.saltation_joins):
+            joins = old >= eng.kp.thick_quanta[None]
+        if joins:   # grains landing on a thick layer join it: its velocity, no flight of their own
+            if ti.static(eng.use_flight):
+                eng.flight[c] = ti.cast((old * eng.flight[c]) // total, ti.i32)
+        else:
+            eng.vel_x[c] = ti.cast(ti_sdiv(old * eng.vel_x[c] + add * v[0], total), ti.i32)
+            eng.vel_y[c] = ti.cast(ti_sdiv(old * eng.vel_y[c] + add * v[1], total), ti.i32)
+            if ti.static(eng.use_flight):
+                eng.flight[c] = ti.cast((old * eng.flight[c] + add * eng.kp.flight_steps[None]) // total, ti.i32)
         eng.mobile[c] = ti.cast(total, ti.i32)
     return add
 
@@ -58,10 +74,11 @@ def pour(p, inject_before: int, inject_after: int, mobile, vel_x, vel_y, flight)
     jv = np.asarray(p.jet_vel, dtype=np.int64)[sel]
     old = mobile[ci, cj]
     tot = old + add
-    vel_x[ci, cj] = sdiv(old * vel_x[ci, cj] + add * jv[:, 0], tot)
-    vel_y[ci, cj] = sdiv(old * vel_y[ci, cj] + add * jv[:, 1], tot)
+    joins = (old >= p.thick_quanta) if p.saltation_joins else np.zeros(old.shape, dtype=bool)
+    vel_x[ci, cj] = np.where(joins, vel_x[ci, cj], sdiv(old * vel_x[ci, cj] + add * jv[:, 0], tot))
+    vel_y[ci, cj] = np.where(joins, vel_y[ci, cj], sdiv(old * vel_y[ci, cj] + add * jv[:, 1], tot))
     if flight is not None:
-        flight[ci, cj] = (old * flight[ci, cj] + add * p.flight_steps) // tot
+        flight[ci, cj] = np.where(joins, old * flight[ci, cj], old * flight[ci, cj] + add * p.flight_steps) // tot
     mobile[ci, cj] = tot
     return int(add.sum())
 
@@ -92,3 +109,11 @@ def ring_weights(di, dj, dx_cm: float, inner_cm: float, outer_cm: float, flat_j:
     r = np.hypot(u[..., :, None], v[..., None, :])
     inside = (r >= inner_cm) & (r <= outer_cm)
     return inside.sum(axis=(-2, -1)).astype(np.int64)
+
+
+def stirred_cells(p) -> np.ndarray:
+    """rules.impact_zone: a bool mask of the jet's cells (``p.jet_cells``), where the layer neither settles nor brakes."""
+    mask = np.zeros((p.nx, p.ny), dtype=bool)
+    cells = np.asarray(p.jet_cells, dtype=np.int64)
+    mask[cells[:, 0], cells[:, 1]] = True
+    return mask
