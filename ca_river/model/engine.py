@@ -243,7 +243,7 @@ class EngineCore:
         if ti.static(self.use_flight):
             flying = self.flight[i, j] > 0
         if ti.static(self.use_stirred):   # rules.impact_zone: the jet keeps its cells' layer stirred
-            flying = flying or self.stirred[i, j] != 0
+            flying = flying or (self.stirred[i, j] != 0 and self.mobile[i, j] < self.kp.stir_quanta[None])
         return flying
 
     @ti.func

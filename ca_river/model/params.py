@@ -95,6 +95,7 @@ class Params:
     saltation_ring: bool = False      # the jet lands on the ring at saltation_cm (terms/source.py), no flight
     saltation_joins: bool = False     # grains landing on a layer >= thick_quanta join it (terms/source.py)
     impact_zone: bool = False         # the jet's cells neither settle nor brake, no flight counter (terms/source.py)
+    stir_quanta: int = 0              # impact_zone: ... while their layer is thinner than this (one flight's pour)
     mirror: bool = False              # the random fields reflected about the midline x = 0 (i -> nx - 1 - i)
     flow_exponent: int = 1
     erosion_q16: int = 0              # erosion per step (rules.erosion_per_s * dt), fixed point / 65536
@@ -186,7 +187,7 @@ def make_params(scene: dict) -> Params:
     pour_steps = src["pour_s"] / dt if math.isfinite(src["pour_s"]) else math.inf
     salt_on = rules["saltation"] and mat["saltation_cm"] > 0 and salt_cm_s > 0
     ring = salt_on and rules["saltation_ring"]
-    zone = rules["saltation"] and rules["impact_zone"]
+    zone = salt_on and rules["impact_zone"]
     flight = round(mat["saltation_cm"] / salt_cm_s / dt) if salt_on and not (ring or zone) else 0
 
     p = Params(
@@ -207,6 +208,7 @@ def make_params(scene: dict) -> Params:
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
         saltation=salt_on and flight > 0, saltation_ring=ring, impact_zone=zone,
+        stir_quanta=_stir_quanta(scene, salt_cm_s, q_cm) if zone else 0,
         saltation_joins=salt_on and rules["saltation_joins"] and rules["thick_cm"] > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
@@ -314,3 +316,16 @@ def _make_ring_jet(p: Params, ii, jj, ci: float, cj: float, ring: dict) -> None:
     vel[nz, 0] = np.rint(p.salt_speed * di[nz] / d[nz])
     vel[nz, 1] = np.rint(p.salt_speed * dj[nz] / d[nz])
     p.jet_vel = vel
+
+
+def _stir_quanta(scene: dict, salt_cm_s: float, q_cm: float) -> int:
+    """rules.impact_zone: the layer the jet lays on its footprint in one flight time, F t / A (quanta).
+
+    t = material.saltation_cm / the bounce speed; A the jet's area in cm^2, pi a^2 (a =
+    source.jet_radius_cm), or in the Hele-Shaw cell its line across the gap, 2 a w: physical,
+    not the cells it lands on, so the threshold is the same at every cell size."""
+    src, mat, bnd = scene["source"], scene["material"], scene["boundary"]
+    a = src["jet_radius_cm"]
+    area = 2.0 * a * bnd["gap_cm"] if bnd["kind"] == "hele_shaw" else math.pi * a * a
+    flight_s = mat["saltation_cm"] / salt_cm_s
+    return max(1, round(src["flux_cm3_s"] * flight_s / max(area, 1e-12) / q_cm))

@@ -223,7 +223,7 @@ class ReferenceStepper:
         joined = failing & (m > 0)
         layer = active & ~failing & (m > 0)
         slow = self.vel_x * self.vel_x + self.vel_y * self.vel_y <= p.stop_speed * p.stop_speed
-        landed = ((self.flight <= 0) if self.use_flight else True) & ~self.stirred
+        landed = ((self.flight <= 0) if self.use_flight else True) & ~self._stirred_now()
         thick = settling.is_thick(p, m)
         at_rest = (self.vel_x == 0) & (self.vel_y == 0)
         stop = layer & slow & landed & self._settles(m, surface, steepest, rest, thick, at_rest)
@@ -244,6 +244,10 @@ class ReferenceStepper:
         vel_y[...] = np.where(joined, dilute(vel_y, m, m_safe), vel_y)
         return h2, m2, surface
 
+    def _stirred_now(self):
+        """rules.impact_zone: the jet's cells whose layer (at the step's start) is thinner than one flight's pour."""
+        return self.stirred & (self.mobile < self.p.stir_quanta)
+
     def _motion(self, step_index, h2, m2, surface, vx, vy, coarse=None):
         """Pass 2: (shares, vel2_x, vel2_y, flight2, outflow of the step); with two sizes (``coarse``:
         pass 2's species exchange) also the coarse shares and their outflow, kept in ``_coarse_send``."""
@@ -252,7 +256,7 @@ class ReferenceStepper:
         weights, dropq, total = self._weights(h2 + m2, vx, vy)
         go = moving & (total > 0)
         speed = gravity.gained_speed(p, vx, vy, isqrt(vx * vx + vy * vy), surface, dropq)
-        flying = ((self.flight > 0) if self.use_flight else np.zeros(self.shape, dtype=bool)) | self.stirred
+        flying = ((self.flight > 0) if self.use_flight else np.zeros(self.shape, dtype=bool)) | self._stirred_now()
         if coarse is None:
             loss = friction.brake(p, m2, rest, go)
         else:

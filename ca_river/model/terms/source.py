@@ -21,7 +21,10 @@ above.
 
 With ``rules.impact_zone`` (research term, issue 15) there is no flight counter: the rolling
 layer on the jet's cells (:func:`stirred_cells`) neither settles nor brakes, as a flying one
-(the falling grains keep it stirred), and the grains land there with the bounce velocity.
+(the falling grains keep it stirred), while it is thinner than what the jet lays on its
+footprint in one flight time, h_c = F (``material.saltation_cm`` / bounce speed) / (pi a^2),
+a = ``source.jet_radius_cm`` (the cm^2 of the jet, not of its cells: the same at every
+cell size); a thicker layer brakes and settles. The grains land with the bounce velocity.
 """
 
 
