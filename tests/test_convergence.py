@@ -79,16 +79,17 @@ def test_observed_order_needs_two_cell_sizes():
     assert observed_order([0.2, 0.1, 0.05], [0.04, 0.0, 0.0025]) == pytest.approx(2.0)
 
 
-@pytest.mark.parametrize("jet_radius, warned", [(0.15, False), (0.25, True)])
-def test_the_saltation_fast_state_is_flagged_not_silent(tmp_path, jet_radius, warned):
-    # a wider jet footprint at the default cell puts the saltation rule in its fast,
-    # flank-flattening state (docs/model.md): the run must say so
+@pytest.mark.parametrize("zone, jet_radius, warned", [(True, 0.15, False), (True, 0.25, False), (False, 0.25, True)])
+def test_the_saltation_fast_state_is_flagged_not_silent(tmp_path, zone, jet_radius, warned):
+    # with the flight counter (rules.impact_zone = false) a wider jet footprint at the default
+    # cell puts the saltation rule in its fast, flank-flattening state (docs/model.md): the run
+    # must say so; the stirred jet cells of the model have no fast state
     from conftest import run_cli
 
     out = tmp_path / "run"
     res = run_cli("run", "bcii", "--out", str(out), "--quiet", "--threads", "1", "--set", "rules.preset=none",
                   "--set", "lattice.size_cm=5", "--set", "run.duration_s=10", "--set", "observe.river=false",
-                  "--set", f"source.jet_radius_cm={jet_radius}")
+                  "--set", f"source.jet_radius_cm={jet_radius}", "--set", f"rules.impact_zone={str(zone).lower()}")
     assert res.returncode == 0, res.stderr
     errors = json.loads((out / "summary.json").read_text())["errors"]
     assert (errors["speed_cap_hits_per_step"] > 0.5) == warned

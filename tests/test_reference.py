@@ -34,12 +34,8 @@ SCENES = {
     "no_river_terms": BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0",
                               "rules.erosion_per_s=0"],
     "erosion_without_thick": BASE + ["rules.thick_cm=0"],
-    # terms/source.py's landing ring (research, issue 15): the jet lands at saltation_cm, no flight field
-    "bcii_saltation_ring": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.saltation_ring=true"],
-    # terms/source.py: grains landing on a thick layer join it (research, issue 15)
-    "bcii_saltation_joins": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.saltation_joins=true"],
-    # terms/source.py: the jet's cells neither settle nor brake, no flight counter (research, issue 15)
-    "bcii_impact_zone": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.impact_zone=true"],
+    # terms/source.py: the flight counter instead of the stirred jet cells (the rule of sessions 1-6)
+    "bcii_flight_counter": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.impact_zone=false"],
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
@@ -50,21 +46,26 @@ SCENES = {
     "bcii_deposition_confined": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.deposition_per_s=45.155",
                                  "rules.deposition_confined=true"],
     # random states only: flying layers pass vmax (on a grown heap no grain is in flight at step 400)
-    "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6"],
+    "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6",
+                                                      "rules.impact_zone=false"],
     "hele_shaw_two_sizes": HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02"],
     # random states only: flying layers pass vmax; walls, saltation, a layer always sorted
-    "hele_shaw_two_sizes_saltation": HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02", "material.saltation_cm=0.6"],
+    "hele_shaw_two_sizes_saltation": HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02", "material.saltation_cm=0.6",
+                                                             "rules.impact_zone=false"],
+    # the funnel stops at step 420 of the window 400-450 (dt 2.21 ms), and with it the jet's stirring
+    "bcii_pour_stops": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "source.pour_s=0.93"],
+    # the stirred jet cells in the Hele-Shaw cell (its line source across the gap)
+    "hele_shaw_impact_zone": HELE_SHAW + ["material.saltation_cm=0.6"],
     "bci_two_sizes_sorted": BASE + TWO_SIZES + ["boundary.kind=bci", "boundary.radius_cm=1",
                                                 "grains.sieve_cm=0", "grains.coarse_share=0.7"],
 }
-#: bcii_saltation_joins: random states only (on a grown pile the jet's layer is thick, so no grain flies)
-GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_friction_saltation", "bcii_saltation_joins",
+GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_friction_saltation",
                                                               "hele_shaw_two_sizes_saltation", "bci_two_sizes_sorted")]
 #: The scenes stepped from random states too.
 RANDOM_STATE_SCENES = ["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
                        "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes_saltation",
                        "bci_two_sizes_sorted", "hele_shaw_deposition_confined",
-                       "bcii_deposition_confined", "bcii_saltation_joins", "bcii_impact_zone"]
+                       "bcii_deposition_confined", "bcii_flight_counter"]
 
 #: The engine's scratch fields, in the order the passes write them.
 _PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),

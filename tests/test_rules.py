@@ -92,18 +92,16 @@ def test_seeded_runs_repeat_bit_for_bit_and_seeds_differ():
 
 def test_scene_compiles_only_what_it_enables():
     full = build(SMALL)
-    assert hasattr(full, "flight") and hasattr(full, "rest_slope")
+    assert hasattr(full, "stirred") and hasattr(full, "rest_slope") and not hasattr(full, "flight")
     bare = build(SMALL + ["rules.saltation=false", "rules.quenched_noise_deg=0"])
-    assert not hasattr(bare, "flight") and not hasattr(bare, "rest_slope")
+    assert not hasattr(bare, "flight") and not hasattr(bare, "rest_slope") and not hasattr(bare, "stirred")
     assert not hasattr(bare, "wall")
     assert hasattr(build(SMALL + ["boundary.kind=bci", "boundary.radius_cm=1"]), "wall")
     cell = build(SMALL + ["boundary.kind=hele_shaw", "observe.river=false"])
     assert not hasattr(cell, "wall") and not cell.use_wall_friction and cell.counts_outflow
     assert build(SMALL + ["boundary.kind=hele_shaw", "boundary.wall_friction=0.2"]).use_wall_friction
-    assert not hasattr(build(SMALL + ["rules.saltation_ring=true"]), "flight")   # the ring has no flight counter
-    assert not hasattr(full, "stirred")
-    zone = build(SMALL + ["rules.impact_zone=true"])   # the stirred jet cells replace the flight counter
-    assert hasattr(zone, "stirred") and not hasattr(zone, "flight")
+    counter = build(SMALL + ["rules.impact_zone=false"])   # the flight counter instead of the stirred jet cells
+    assert hasattr(counter, "flight") and not hasattr(counter, "stirred")
 
 
 @pytest.mark.parametrize("boundary", [["boundary.kind=bcii"], ["boundary.kind=bci", "boundary.radius_cm=2"],
@@ -164,28 +162,3 @@ def test_few_awake_blocks_step_serially_with_the_same_bits():
     for key in a:
         assert np.array_equal(a[key], b[key]), key
 
-
-@pytest.mark.parametrize("kind", ["bcii", "hele_shaw"])
-def test_the_landing_ring_is_the_same_at_every_cell_size(kind):
-    # rules.saltation_ring (terms/source.py): the ring's area, so the flux density the grains
-    # land at, must not depend on the lattice (the flight counter's jet footprint did: 4 cells
-    # at dx 0.1-0.145 cm, 1 at 0.2)
-    from ca_river.model.params import make_params
-    from ca_river.model.scene import resolve_scene
-    from ca_river.model.terms.source import RING_SUB
-    areas = []
-    for dx in (0.05, 0.1, 0.141, 0.2):
-        scene = {"lattice": {"dx_cm": dx, "size_cm": 4.0}, "rules": {"saltation_ring": True},
-                 "boundary": {"kind": kind}}
-        if kind == "hele_shaw":
-            scene["boundary"].update(gap_cm=4 * dx, pour_at_cm=2.0)   # the gap: whole cells
-            scene["observe"] = {"river": False}
-        p = make_params(resolve_scene(scene))
-        assert not p.saltation and p.saltation_ring
-        per_cell = RING_SUB * RING_SUB
-        # area in cm^2 (2-D) or length in cm per gap cell (the Hele-Shaw line source)
-        areas.append(p.jet_weight_total / per_cell * (dx * dx if kind == "bcii" else dx / p.ny))
-        speed = np.hypot(p.jet_vel[:, 0], p.jet_vel[:, 1])
-        assert np.all(np.abs(speed - p.salt_speed) <= 1)   # outward at the bounce speed
-    expected = np.pi * (0.75 ** 2 - 0.45 ** 2) if kind == "bcii" else 2 * 0.3
-    assert np.allclose(areas, expected, rtol=0.01), areas

@@ -238,12 +238,13 @@ class EngineCore:
         return value
 
     @ti.func
-    def _flying(self, i, j):
+    def _flying(self, step, i, j):
         flying = False
         if ti.static(self.use_flight):
             flying = self.flight[i, j] > 0
-        if ti.static(self.use_stirred):   # rules.impact_zone: the jet keeps its cells' layer stirred
-            flying = flying or (self.stirred[i, j] != 0 and self.mobile[i, j] < self.kp.stir_quanta[None])
+        if ti.static(self.use_stirred):   # rules.impact_zone: the falling jet keeps its cells' layer stirred
+            if self.stirred[i, j] != 0 and ti.i64(step) < self.kp.stir_until[None]:
+                flying = flying or self.mobile[i, j] < self.kp.stir_quanta[None]
         return flying
 
     @ti.func
@@ -294,7 +295,7 @@ class EngineCore:
         visited: its h2, m2 equal its h, m (it changed nothing in the step it fell asleep, and
         nothing has touched it since), its shares and velocity scratch are zero."""
         if ti.static(pass_ == 1):
-            self._exchange(i, j)
+            self._exchange(step, i, j)
         if ti.static(pass_ == 2):
             self._motion(step, i, j)
         if ti.static(pass_ == 3):
@@ -302,7 +303,7 @@ class EngineCore:
                 self._gather(i, j)
 
     @ti.func
-    def _exchange(self, i, j):
+    def _exchange(self, step, i, j):
         """Pass 1: failure of static ground, or settling and erosion of a rolling layer."""
         hc = self.static[i, j]
         mc = self.mobile[i, j]
@@ -322,7 +323,7 @@ class EngineCore:
                 slow = self._is_slow(i, j)
                 thick = ti_is_thick(self.kp, mc)
                 at_rest = self.vel_x[i, j] == 0 and self.vel_y[i, j] == 0
-                if slow and not self._flying(i, j) and self._settles(i, j, mc, surface, steepest, rest, thick, at_rest):
+                if slow and not self._flying(step, i, j) and self._settles(i, j, mc, surface, steepest, rest, thick, at_rest):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
                     if ti.static(self.kp.on("deposition_q16")):
                         if thick and not at_rest:   # a moving thick layer settles only in a pond
@@ -361,7 +362,7 @@ class EngineCore:
                 surface = self.surf[i, j]
                 rest = self._rest(i, j)
                 speed = ti_gained_speed(self.kp, vx, vy, _speed(vx, vy), surface, dropq)
-                if not self._flying(i, j):
+                if not self._flying(step, i, j):
                     speed -= self._brake(i, j, m, rest)
                 speed, capped = ti_bounded(self.kp, speed, surface, rest)
                 if capped:

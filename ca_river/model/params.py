@@ -92,10 +92,9 @@ class Params:
     saltation: bool
     quenched_noise: bool
     skip_frozen: bool
-    saltation_ring: bool = False      # the jet lands on the ring at saltation_cm (terms/source.py), no flight
-    saltation_joins: bool = False     # grains landing on a layer >= thick_quanta join it (terms/source.py)
     impact_zone: bool = False         # the jet's cells neither settle nor brake, no flight counter (terms/source.py)
     stir_quanta: int = 0              # impact_zone: ... while their layer is thinner than this (one flight's pour)
+    stir_until: int = 0               # impact_zone: ... and the funnel pours (steps before this one)
     mirror: bool = False              # the random fields reflected about the midline x = 0 (i -> nx - 1 - i)
     flow_exponent: int = 1
     erosion_q16: int = 0              # erosion per step (rules.erosion_per_s * dt), fixed point / 65536
@@ -186,9 +185,8 @@ def make_params(scene: dict) -> Params:
     qvol = q_cm * dx * dx
     pour_steps = src["pour_s"] / dt if math.isfinite(src["pour_s"]) else math.inf
     salt_on = rules["saltation"] and mat["saltation_cm"] > 0 and salt_cm_s > 0
-    ring = salt_on and rules["saltation_ring"]
     zone = salt_on and rules["impact_zone"]
-    flight = round(mat["saltation_cm"] / salt_cm_s / dt) if salt_on and not (ring or zone) else 0
+    flight = round(mat["saltation_cm"] / salt_cm_s / dt) if salt_on and not zone else 0
 
     p = Params(
         nx=nx, ny=ny, dx_cm=dx, q_cm=q_cm, dt_s=dt, quanta_volume_cm3=qvol,
@@ -207,9 +205,9 @@ def make_params(scene: dict) -> Params:
         thick_quanta=round(rules["thick_cm"] / q_cm), deposition_q16=erosion_q16(rules["deposition_per_s"], dt),
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
-        saltation=salt_on and flight > 0, saltation_ring=ring, impact_zone=zone,
+        saltation=salt_on and flight > 0, impact_zone=zone,
         stir_quanta=_stir_quanta(scene, salt_cm_s, q_cm) if zone else 0,
-        saltation_joins=salt_on and rules["saltation_joins"] and rules["thick_cm"] > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
+        stir_until=(math.ceil(pour_steps) if math.isfinite(pour_steps) else 2**62) if zone else 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
@@ -226,8 +224,7 @@ def make_params(scene: dict) -> Params:
     if p.boundary == "hele_shaw":
         # the pour line spans the gap (the paper's sliding window of width w); x from the side wall
         ci, cj = scene["boundary"]["pour_at_cm"] / dx - 0.5, (ny - 1) / 2.0
-        _make_jet(p, ii, np.full_like(jj, round(cj)), ci, round(cj), max(src["jet_radius_cm"] / dx, 0.5),
-                  _ring(p, mat, src, flat_j=True))
+        _make_jet(p, ii, np.full_like(jj, round(cj)), ci, round(cj), max(src["jet_radius_cm"] / dx, 0.5))
         mu_w = scene["boundary"]["wall_friction"]
         if mu_w > 0:
             # the plates' friction mu_w m / w in slope units: m in quanta, w = ny cells of qpc quanta
@@ -240,7 +237,7 @@ def make_params(scene: dict) -> Params:
         if p.boundary == "bci":
             radius = scene["boundary"]["radius_cm"] / dx
             p.wall = ((ii - centre) ** 2 + (jj - centre) ** 2 > radius * radius).astype(np.int32)
-        _make_jet(p, ii, jj, ci, cj, max(src["jet_radius_cm"] / dx, 0.5), _ring(p, mat, src))
+        _make_jet(p, ii, jj, ci, cj, max(src["jet_radius_cm"] / dx, 0.5))
     return p
 
 
@@ -256,23 +253,8 @@ def _grain_params(p: Params, scene: dict, qpc: int) -> None:
                                           ("coarse_on_fine_deg", "fine_on_coarse_deg", "coarse_on_coarse_deg"))
 
 
-def _ring(p: Params, mat: dict, src: dict, flat_j: bool = False) -> dict | None:
-    """With rules.saltation_ring: the landing ring's inner and outer radius (cm); else None."""
-    if not p.saltation_ring:
-        return None
-    return {"inner_cm": max(mat["saltation_cm"] - src["jet_radius_cm"], 0.0),
-            "outer_cm": mat["saltation_cm"] + src["jet_radius_cm"], "flat_j": flat_j}
-
-
-def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float, ring: dict | None = None) -> None:
-    """The cells the jet lands on, their weights, and the outward saltation velocity of each.
-
-    Without ``ring`` the cells within the jet's radius (at least the nearest), equal
-    weights; with it the cells of the landing ring, weighted by their area inside it
-    (:func:`~ca_river.model.terms.source.ring_weights`)."""
-    if ring is not None:
-        _make_ring_jet(p, ii, jj, ci, cj, ring)
-        return
+def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float) -> None:
+    """The cells the jet lands on, equal weights, and the outward saltation velocity of each."""
     dist = np.hypot(ii - ci, jj - cj)
     inside = dist <= max(radius_cells, dist.min() + 1e-9)
     if p.wall is not None:
@@ -290,31 +272,6 @@ def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float, ring
         nz = d > 1e-9
         vel[nz, 0] = np.rint(p.salt_speed * di[nz] / d[nz])
         vel[nz, 1] = np.rint(p.salt_speed * dj[nz] / d[nz])
-    p.jet_vel = vel
-
-
-def _make_ring_jet(p: Params, ii, jj, ci: float, cj: float, ring: dict) -> None:
-    """rules.saltation_ring: the ring's cells, weighted by area, moving outward at the bounce speed."""
-    from ca_river.model.terms.source import ring_weights
-    # only the cells that can touch the ring (the sub-grid costs RING_SUB**2 per cell)
-    near = np.hypot(ii - ci, jj - cj) * p.dx_cm <= ring["outer_cm"] + p.dx_cm
-    w = np.zeros(ii.shape, dtype=np.int64)
-    w[near] = ring_weights(ii[near] - ci, jj[near] - cj, p.dx_cm, ring["inner_cm"], ring["outer_cm"], ring["flat_j"])
-    if p.wall is not None:
-        w = np.where(p.wall == 0, w, 0)
-    if not (w > 0).any():   # a ring inside one cell: the nearest cell
-        dist = np.hypot(ii - ci, jj - cj)
-        w = np.where(dist == dist.min(), 1, 0)
-    cells = np.argwhere(w > 0)
-    p.jet_cells = cells.astype(np.int32)
-    p.jet_weights = w[w > 0].astype(np.int64)
-    di = cells[:, 0] - ci
-    dj = (cells[:, 1] - cj) if not ring["flat_j"] else np.zeros(len(cells))
-    d = np.hypot(di, dj)
-    nz = d > 1e-9
-    vel = np.zeros((len(cells), 2), dtype=np.int64)
-    vel[nz, 0] = np.rint(p.salt_speed * di[nz] / d[nz])
-    vel[nz, 1] = np.rint(p.salt_speed * dj[nz] / d[nz])
     p.jet_vel = vel
 
 

@@ -91,6 +91,7 @@ class ReferenceStepper:
         self.flight = zero.copy() if self.use_flight else None
         # rules.impact_zone (terms/source.py): the jet's cells, whose layer neither settles nor brakes
         self.stirred = source.stirred_cells(p) if p.impact_zone else np.zeros(shape, dtype=bool)
+        self._pouring = False
         self.two_sizes = bool(p.two_sizes)
         if self.two_sizes:   # grains.two_sizes: the coarse quanta of layer, active layer and substrate
             self.mobile_c, self.active_c, self.sub_c = zero.copy(), zero.copy(), zero.copy()
@@ -186,6 +187,7 @@ class ReferenceStepper:
             engine keeps it in (the engine would wrap it); the state is then left as it was.
         """
         vel_x, vel_y = self.vel_x.copy(), self.vel_y.copy()
+        self._pouring = step_index < self.p.stir_until   # rules.impact_zone: the jet stirs while it falls
         h2, m2, surface = self._exchange(vel_x, vel_y)                          # 1
         coarse = self._species_exchange(step_index, h2) if self.two_sizes else None   # 2, first (two sizes)
         shares, vel2_x, vel2_y, flight2, step_out = self._motion(step_index, h2, m2, surface, vel_x, vel_y, coarse)  # 2
@@ -245,8 +247,9 @@ class ReferenceStepper:
         return h2, m2, surface
 
     def _stirred_now(self):
-        """rules.impact_zone: the jet's cells whose layer (at the step's start) is thinner than one flight's pour."""
-        return self.stirred & (self.mobile < self.p.stir_quanta)
+        """rules.impact_zone: while the funnel pours, the jet's cells whose layer (at the step's start) is
+        thinner than one flight's pour."""
+        return self.stirred & (self.mobile < self.p.stir_quanta) & self._pouring
 
     def _motion(self, step_index, h2, m2, surface, vx, vy, coarse=None):
         """Pass 2: (shares, vel2_x, vel2_y, flight2, outflow of the step); with two sizes (``coarse``:
