@@ -154,7 +154,9 @@ def test_speed_cap_causes_name_the_scene():
 
     assert "source.flux_cm3_s = 1 on a jet of 4 cells" in causes("source.flux_cm3_s=1")
     assert "angles Phi0 = 75" in causes("material.rest_angle_deg=75", "material.stop_angle_deg=70")
-    assert "fast state" in causes("lattice.dx_cm=0.141") and "saltation" not in causes("source.flux_cm3_s=1")
+    # the flight counter's fast state (rules.impact_zone = false); the stirred jet cells have none
+    assert "fast state" in causes("lattice.dx_cm=0.141", "rules.impact_zone=false")
+    assert "saltation" not in causes("source.flux_cm3_s=1") and "fast state" not in causes("lattice.dx_cm=0.141")
     assert "smaller than the pile" in causes("lattice.size_cm=0.8")
     assert "no scene key stands out" in causes()
 
@@ -211,10 +213,13 @@ def test_speed_cap_check_resumes_where_it_stopped():
 
 
 def test_a_run_whose_speed_cap_binds_stops_with_exit_3(tmp_path, capsys):
-    """Run-out 0.016 cm (vmax 4.5 cm/s) at flux 0.01: the cap holds 12 % of the rolling cells at t = 1.5 s; exit 3."""
+    """Run-out 0.016 cm (vmax 4.5 cm/s) at flux 0.01 with the flight counter (rules.impact_zone = false, whose
+    flying film the cap holds; the model's stirred jet cells run this scene at 0.05 hits a step): the cap
+    holds 12 % of the rolling cells at t = 1.5 s; exit 3."""
     out = tmp_path / "r"
     rc = cli.main(["run", "--out", str(out), "--threads", "1", "--quiet", "--set", "lattice.size_cm=3.2",
-                   "--set", "material.runout_cm=0.016", "--set", "source.flux_cm3_s=0.01", "--set", "run.duration_s=4"])
+                   "--set", "material.runout_cm=0.016", "--set", "source.flux_cm3_s=0.01", "--set", "run.duration_s=4",
+                   "--set", "rules.impact_zone=false"])
     assert rc == 3
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and summary["failure_invariant"] == "speed cap"

@@ -10,7 +10,7 @@ from conftest import build, steps_for
 
 HELE_SHAW = ["boundary.kind=hele_shaw", "lattice.size_cm=3", "boundary.gap_cm=0.5", "source.flux_cm3_s=0.8",
              "material.saltation_cm=0", "observe.river=false"]
-#: An open table with saltation: coarse and fine leave by the edge, and landing grains fly.
+#: An open table with saltation: coarse and fine leave by the edge, and landing grains bounce off the stirred jet cells.
 OPEN_TABLE = ["lattice.size_cm=2.4", "source.flux_cm3_s=0.8"]
 TWO_SIZES = ["grains.two_sizes=true", "grains.coarse_share=0.4", "grains.sieve_cm=0.02"]   # as test_reference: shared cores
 

@@ -41,8 +41,11 @@ def test_wrong_row_names_its_failed_check():
 
 
 def test_a_case_whose_speed_cap_binds_fails_with_its_sentence():
-    """The shortest run-out (0.016 cm, flux 0.01): the run-time speed-cap check stops it (as the runner would, exit 3)."""
-    row = run_case(*BY_NAME["run-out 0.016 cm, flux 0.01 (shortest accepted)"])
+    """The shortest run-out (0.016 cm, flux 0.01) with the flight counter (rules.impact_zone = false): the
+    run-time speed-cap check stops it (as the runner would, exit 3). On the model, whose stirred jet
+    cells launch no flying film, the same case holds every check (docs/model.md, session 7)."""
+    name, sets, pour_s, relax_s = BY_NAME["run-out 0.016 cm, flux 0.01 (shortest accepted)"]
+    row = run_case(name, sets + ["rules.impact_zone=false"], pour_s, relax_s)
     assert row["outcome"] == "failed" and row["max_cap_share"] > 0.05
     assert row["message"].startswith("the speed cap held") and "material.runout_cm = 0.016" in row["message"]
 

@@ -285,4 +285,4 @@ def _stir_quanta(scene: dict, salt_cm_s: float, q_cm: float) -> int:
     a = src["jet_radius_cm"]
     area = 2.0 * a * bnd["gap_cm"] if bnd["kind"] == "hele_shaw" else math.pi * a * a
     flight_s = mat["saltation_cm"] / salt_cm_s
-    return max(1, round(src["flux_cm3_s"] * flight_s / max(area, 1e-12) / q_cm))
+    return min(max(1, round(src["flux_cm3_s"] * flight_s / max(area, 1e-12) / q_cm)), 2**62)
