@@ -224,7 +224,8 @@ def make_params(scene: dict) -> Params:
     if p.boundary == "hele_shaw":
         # the pour line spans the gap (the paper's sliding window of width w); x from the side wall
         ci, cj = scene["boundary"]["pour_at_cm"] / dx - 0.5, (ny - 1) / 2.0
-        _make_jet(p, ii, np.full_like(jj, round(cj)), ci, round(cj), max(src["jet_radius_cm"] / dx, 0.5))
+        _make_jet(p, ii, np.full_like(jj, round(cj)), ci, round(cj), max(src["jet_radius_cm"] / dx, 0.5),
+                  along_x=True)
         mu_w = scene["boundary"]["wall_friction"]
         if mu_w > 0:
             # the plates' friction mu_w m / w in slope units: m in quanta, w = ny cells of qpc quanta
@@ -253,8 +254,12 @@ def _grain_params(p: Params, scene: dict, qpc: int) -> None:
                                           ("coarse_on_fine_deg", "fine_on_coarse_deg", "coarse_on_coarse_deg"))
 
 
-def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float) -> None:
-    """The cells the jet lands on, equal weights, and the outward saltation velocity of each."""
+def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float, along_x: bool = False) -> None:
+    """The cells the jet lands on, equal weights, and the outward saltation velocity of each.
+
+    ``along_x``: the Hele-Shaw cell's pour line across the gap, whose grains bounce along the
+    cell (x) only: a component across the gap would push them against one plate (the line's
+    middle is not a cell centre when the gap has an even number of cells)."""
     dist = np.hypot(ii - ci, jj - cj)
     inside = dist <= max(radius_cells, dist.min() + 1e-9)
     if p.wall is not None:
@@ -267,7 +272,7 @@ def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float) -> N
     vel = np.zeros((len(cells), 2), dtype=np.int64)
     if p.saltation or p.impact_zone:
         di = cells[:, 0] - ci
-        dj = cells[:, 1] - cj
+        dj = np.zeros(len(cells)) if along_x else cells[:, 1] - cj
         d = np.hypot(di, dj)
         nz = d > 1e-9
         vel[nz, 0] = np.rint(p.salt_speed * di[nz] / d[nz])
