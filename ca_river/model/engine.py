@@ -56,7 +56,7 @@ from ca_river.model.terms.intmath import ti_dilute, ti_isqrt
 from ca_river.model.terms.rounding import ti_fractions, ti_shares
 from ca_river.model.terms.settling import ti_deposit, ti_is_thick, ti_settles, ti_settles_at
 from ca_river.model.terms.source import ti_pour
-from ca_river.model.terms import species
+from ca_river.model.terms import source, species
 from ca_river.model.terms.survey import ti_survey
 from ca_river.model.terms.transport import ti_heading, ti_weight
 
@@ -152,6 +152,7 @@ class EngineCore:
     def _flags(self, p: Params) -> None:
         """Which optional terms and fields this scene compiles."""
         self.use_flight = p.saltation
+        self.use_stirred = p.impact_zone
         self.use_noise = p.quenched_noise
         self.use_wall = p.wall is not None
         self.open_edge = p.boundary == "bcii"
@@ -172,6 +173,8 @@ class EngineCore:
         if self.use_flight:
             self.flight = _place(builder, ti.i32, n)
             self.flight2 = _place(builder, ti.i32, n)
+        if self.use_stirred:
+            self.stirred = _place(builder, ti.i32, n)   # rules.impact_zone: 1 on the jet's cells
         if self.use_noise:
             self.rest_slope = _place(builder, ti.i64, n)
         if self.use_wall:
@@ -215,6 +218,8 @@ class EngineCore:
         """The fields that do not start at zero: Phi0's scatter, the wall, the jet, the blocks."""
         if self.use_noise:
             self.rest_slope.from_numpy(p.rest_slope_field)
+        if self.use_stirred:
+            self.stirred.from_numpy(source.stirred_cells(p).astype(np.int32))
         if self.use_wall:
             self.wall.from_numpy(p.wall)
         if self.use_skip:
@@ -233,10 +238,13 @@ class EngineCore:
         return value
 
     @ti.func
-    def _flying(self, i, j):
+    def _flying(self, step, i, j):
         flying = False
         if ti.static(self.use_flight):
             flying = self.flight[i, j] > 0
+        if ti.static(self.use_stirred):   # rules.impact_zone: the falling jet keeps its cells' layer stirred
+            if self.stirred[i, j] != 0 and ti.i64(step) < self.kp.stir_until[None]:
+                flying = flying or self.mobile[i, j] < self.kp.stir_quanta[None]
         return flying
 
     @ti.func
@@ -297,7 +305,7 @@ class EngineCore:
         visited: its h2, m2 equal its h, m (it changed nothing in the step it fell asleep, and
         nothing has touched it since), its shares and velocity scratch are zero."""
         if ti.static(pass_ == 1):
-            self._exchange(i, j)
+            self._exchange(step, i, j)
         if ti.static(pass_ == 2):
             self._motion(step, i, j)
         if ti.static(pass_ == 3):
@@ -305,7 +313,7 @@ class EngineCore:
                 self._gather(i, j)
 
     @ti.func
-    def _exchange(self, i, j):
+    def _exchange(self, step, i, j):
         """Pass 1: failure of static ground, or settling and erosion of a rolling layer."""
         hc = self.static[i, j]
         mc = self.mobile[i, j]
@@ -325,7 +333,7 @@ class EngineCore:
                 slow = self._is_slow(i, j)
                 thick = ti_is_thick(self.kp, mc)
                 at_rest = self.vel_x[i, j] == 0 and self.vel_y[i, j] == 0
-                if slow and not self._flying(i, j) and self._settles(i, j, mc, surface, steepest, rest, thick, at_rest):
+                if slow and not self._flying(step, i, j) and self._settles(i, j, mc, surface, steepest, rest, thick, at_rest):
                     dep = ti.cast(ti_deposit(mc, capacity), ti.i32)
                     if ti.static(self.kp.on("deposition_q16")):
                         if thick and not at_rest:   # a moving thick layer settles only in a pond
@@ -364,7 +372,7 @@ class EngineCore:
                 surface = self.surf[i, j]
                 rest = self._rest(i, j)
                 speed = ti_gained_speed(self.kp, vx, vy, _speed(vx, vy), surface, dropq)
-                if not self._flying(i, j):
+                if not self._flying(step, i, j):
                     speed -= self._brake(i, j, m, rest)
                 speed, capped = ti_bounded(self.kp, speed, surface, rest)
                 if capped:

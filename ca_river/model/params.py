@@ -92,6 +92,9 @@ class Params:
     saltation: bool
     quenched_noise: bool
     skip_frozen: bool
+    impact_zone: bool = False         # the jet's cells neither settle nor brake, no flight counter (terms/source.py)
+    stir_quanta: int = 0              # impact_zone: ... while their layer is thinner than this (one flight's pour)
+    stir_until: int = 0               # impact_zone: ... and the funnel pours (steps before this one)
     mirror: bool = False              # the random fields reflected about the midline x = 0 (i -> nx - 1 - i)
     flow_exponent: int = 1
     erosion_q16: int = 0              # erosion per step (rules.erosion_per_s * dt), fixed point / 65536
@@ -182,7 +185,8 @@ def make_params(scene: dict) -> Params:
     qvol = q_cm * dx * dx
     pour_steps = src["pour_s"] / dt if math.isfinite(src["pour_s"]) else math.inf
     salt_on = rules["saltation"] and mat["saltation_cm"] > 0 and salt_cm_s > 0
-    flight = round(mat["saltation_cm"] / salt_cm_s / dt) if salt_on else 0
+    zone = salt_on and rules["impact_zone"]
+    flight = round(mat["saltation_cm"] / salt_cm_s / dt) if salt_on and not zone else 0
 
     p = Params(
         nx=nx, ny=ny, dx_cm=dx, q_cm=q_cm, dt_s=dt, quanta_volume_cm3=qvol,
@@ -201,7 +205,9 @@ def make_params(scene: dict) -> Params:
         thick_quanta=round(rules["thick_cm"] / q_cm), deposition_q16=erosion_q16(rules["deposition_per_s"], dt),
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
-        saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
+        saltation=salt_on and flight > 0, impact_zone=zone,
+        stir_quanta=_stir_quanta(scene, salt_cm_s, q_cm) if zone else 0,
+        stir_until=(math.ceil(pour_steps) if math.isfinite(pour_steps) else 2**62) if zone else 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
@@ -218,7 +224,8 @@ def make_params(scene: dict) -> Params:
     if p.boundary == "hele_shaw":
         # the pour line spans the gap (the paper's sliding window of width w); x from the side wall
         ci, cj = scene["boundary"]["pour_at_cm"] / dx - 0.5, (ny - 1) / 2.0
-        _make_jet(p, ii, np.full_like(jj, round(cj)), ci, round(cj), max(src["jet_radius_cm"] / dx, 0.5))
+        _make_jet(p, ii, np.full_like(jj, round(cj)), ci, round(cj), max(src["jet_radius_cm"] / dx, 0.5),
+                  along_x=True)
         mu_w = scene["boundary"]["wall_friction"]
         if mu_w > 0:
             # the plates' friction mu_w m / w in slope units: m in quanta, w = ny cells of qpc quanta
@@ -247,8 +254,12 @@ def _grain_params(p: Params, scene: dict, qpc: int) -> None:
                                           ("coarse_on_fine_deg", "fine_on_coarse_deg", "coarse_on_coarse_deg"))
 
 
-def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float) -> None:
-    """The cells the jet lands on, equal weights, and the outward saltation velocity of each."""
+def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float, along_x: bool = False) -> None:
+    """The cells the jet lands on, equal weights, and the outward saltation velocity of each.
+
+    ``along_x``: the Hele-Shaw cell's pour line across the gap, whose grains bounce along the
+    cell (x) only: a component across the gap would push them against one plate (the line's
+    middle is not a cell centre when the gap has an even number of cells)."""
     dist = np.hypot(ii - ci, jj - cj)
     inside = dist <= max(radius_cells, dist.min() + 1e-9)
     if p.wall is not None:
@@ -259,11 +270,24 @@ def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float) -> N
     p.jet_cells = cells.astype(np.int32)
     p.jet_weights = np.full(len(cells), 1000, dtype=np.int64)
     vel = np.zeros((len(cells), 2), dtype=np.int64)
-    if p.saltation:
+    if p.saltation or p.impact_zone:
         di = cells[:, 0] - ci
-        dj = cells[:, 1] - cj
+        dj = np.zeros(len(cells)) if along_x else cells[:, 1] - cj
         d = np.hypot(di, dj)
         nz = d > 1e-9
         vel[nz, 0] = np.rint(p.salt_speed * di[nz] / d[nz])
         vel[nz, 1] = np.rint(p.salt_speed * dj[nz] / d[nz])
     p.jet_vel = vel
+
+
+def _stir_quanta(scene: dict, salt_cm_s: float, q_cm: float) -> int:
+    """rules.impact_zone: the layer the jet lays on its footprint in one flight time, F t / A (quanta).
+
+    t = material.saltation_cm / the bounce speed; A the jet's area in cm^2, pi a^2 (a =
+    source.jet_radius_cm), or in the Hele-Shaw cell its line across the gap, 2 a w: physical,
+    not the cells it lands on, so the threshold is the same at every cell size."""
+    src, mat, bnd = scene["source"], scene["material"], scene["boundary"]
+    a = src["jet_radius_cm"]
+    area = 2.0 * a * bnd["gap_cm"] if bnd["kind"] == "hele_shaw" else math.pi * a * a
+    flight_s = mat["saltation_cm"] / salt_cm_s
+    return min(max(1, round(src["flux_cm3_s"] * flight_s / max(area, 1e-12) / q_cm)), 2**62)
