@@ -34,8 +34,8 @@ SCENES = {
     "no_river_terms": BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0",
                               "rules.erosion_per_s=0"],
     "erosion_without_thick": BASE + ["rules.thick_cm=0"],
-    # terms/source.py: the flight counter instead of the stirred jet cells (the rule of sessions 1-6)
-    "bcii_flight_counter": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.impact_zone=false"],
+    # terms/source.py: the stirred jet cells instead of the flight counter (the candidate default, session 7)
+    "bcii_impact_zone": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.impact_zone=true"],
     "no_saltation_no_noise": BASE + ["rules.saltation=false", "rules.quenched_noise_deg=0"],
     "hele_shaw": HELE_SHAW,
     "hele_shaw_wall_friction": HELE_SHAW + ["boundary.wall_friction=0.5"],
@@ -53,9 +53,9 @@ SCENES = {
     "hele_shaw_two_sizes_saltation": HELE_SHAW + TWO_SIZES + ["grains.sieve_cm=0.02", "material.saltation_cm=0.6",
                                                              "rules.impact_zone=false"],
     # the funnel stops at step 420 of the window 400-450 (dt 2.21 ms), and with it the jet's stirring
-    "bcii_pour_stops": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "source.pour_s=0.93"],
+    "bcii_pour_stops": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "source.pour_s=0.93", "rules.impact_zone=true"],
     # the stirred jet cells in the Hele-Shaw cell (its line source across the gap)
-    "hele_shaw_impact_zone": HELE_SHAW + ["material.saltation_cm=0.6"],
+    "hele_shaw_impact_zone": HELE_SHAW + ["material.saltation_cm=0.6", "rules.impact_zone=true"],
     "bci_two_sizes_sorted": BASE + TWO_SIZES + ["boundary.kind=bci", "boundary.radius_cm=1",
                                                 "grains.sieve_cm=0", "grains.coarse_share=0.7"],
 }
@@ -65,7 +65,7 @@ GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_fri
 RANDOM_STATE_SCENES = ["bcii_model", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
                        "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes_saltation",
                        "bci_two_sizes_sorted", "hele_shaw_deposition_confined",
-                       "bcii_deposition_confined", "bcii_flight_counter"]
+                       "bcii_deposition_confined", "bcii_impact_zone"]
 
 #: The engine's scratch fields, in the order the passes write them.
 _PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),

@@ -25,7 +25,7 @@ from ca_river.model.params import make_params
 from ca_river.model.scene import dumps_scene
 
 #: Speed-cap hits per step above which a run is flagged: well-behaved runs show at most
-#: about 0.3, runs in the flight counter's fast state (rules.impact_zone = false) 1-8 (docs/model.md).
+#: about 0.3, runs in the flight counter's fast state 1-8 (docs/model.md; rules.impact_zone has none).
 SPEED_CAP_WARNING = 0.5
 
 
