@@ -156,7 +156,8 @@ def test_speed_cap_causes_name_the_scene():
     assert "angles Phi0 = 75" in causes("material.rest_angle_deg=75", "material.stop_angle_deg=70")
     # the flight counter's fast state (rules.impact_zone = false); the stirred jet cells have none
     assert "fast state" in causes("lattice.dx_cm=0.141", "rules.impact_zone=false")
-    assert "saltation" not in causes("source.flux_cm3_s=1") and "fast state" not in causes("lattice.dx_cm=0.141")
+    assert "saltation" not in causes("source.flux_cm3_s=1")
+    assert "fast state" not in causes("lattice.dx_cm=0.141", "rules.impact_zone=true")
     assert "smaller than the pile" in causes("lattice.size_cm=0.8")
     assert "no scene key stands out" in causes()
 
