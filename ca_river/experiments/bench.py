@@ -212,40 +212,47 @@ PASSES = {1: "exchange (survey, failure, settling, erosion)", 2: "motion (transp
 def pass_profile(n: int = 256, rounds: int = 5, progress=print) -> list[dict]:
     """Nanoseconds per cell of each pass of the step on the busy ``n`` x ``n`` state, and the rest.
 
-    Each pass runs alone (``Engine._one_pass``) from the busy state advanced one step; the
-    passes and the whole step are timed in turn, ``rounds`` times (so that a change of the
-    machine's load hits them alike), and each part's median is kept. "Source and
-    bookkeeping" is the whole step less its three passes. Pass 1 dilutes a resting layer's
-    velocity in place, so the state is loaded again before each timing.
+    Every part is timed from the same state, the busy state advanced one step: it is loaded
+    again before each timed call (the load and that step untimed), then one call of a pass
+    alone (``Engine._one_pass``) or of the whole step; the calls are repeated until 0.2 s
+    of timed calls, in turn for the parts, ``rounds`` times (so that a change of the
+    machine's load hits them alike), and each part's median per call is kept. "Source and
+    bookkeeping" is the whole step less its three passes. Frozen-block skipping is off, so
+    that the step and each pass visit every cell. (Timing many steps in a row would time
+    a calmer state: the busy state's layers settle within a few steps.)
     """
     import taichi as ti
 
-    params = make_params(_scene_for(n))
+    scene = _scene_for(n)
+    scene["numerics"]["skip_frozen"] = False
+    params = make_params(scene)
     state = busy_state(params)
-    eng, full_steps = _busy_engine(params, 1, state)
+    eng, _ = _busy_engine(params, 1, state)
     for pass_ in PASSES:
         eng._one_pass(pass_, 1)      # compiled outside the timing
 
-    def timed(part) -> float:
-        eng.load_state(state)
-        eng.advance(1)
-        ti.sync()
-        if part == "step":
-            return 1e9 / _median_rate(full_steps, n * n, min_time=0.2, repeats=1)
-
-        def run(k):
-            for _ in range(k):
+    def per_call(part) -> float:
+        spent, calls = 0.0, 0
+        while spent < 0.2:
+            eng.load_state(state)
+            eng.advance(1)
+            ti.sync()
+            t0 = time.perf_counter()
+            if part == "step":
+                eng.advance(1)
+            else:
                 eng._one_pass(part, 1)
             ti.sync()
-
-        return 1e9 / _median_rate(run, n * n, min_time=0.2, repeats=1)
+            spent += time.perf_counter() - t0
+            calls += 1
+        return spent / calls
 
     parts = (*PASSES, "step")
     times = {part: [] for part in parts}
     for _ in range(rounds):
         for part in parts:
-            times[part].append(timed(part))
-    ns = {part: statistics.median(v) for part, v in times.items()}
+            times[part].append(per_call(part))
+    ns = {part: 1e9 * statistics.median(v) / (n * n) for part, v in times.items()}
     full = ns["step"]
     rows = [{"part": f"pass {k}: {name}", "ns_per_cell": ns[k], "share": ns[k] / full} for k, name in PASSES.items()]
     rest = full - sum(ns[k] for k in PASSES)
