@@ -256,7 +256,8 @@ def pass_profile(n: int = 256, rounds: int = 5, progress=print) -> list[dict]:
     full = ns["step"]
     rows = [{"part": f"pass {k}: {name}", "ns_per_cell": ns[k], "share": ns[k] / full} for k, name in PASSES.items()]
     rest = full - sum(ns[k] for k in PASSES)
-    rows.append({"part": "source and bookkeeping (the step less its passes)", "ns_per_cell": rest, "share": rest / full})
+    rows.append({"part": "source and bookkeeping (the step less its passes)", "ns_per_cell": rest,
+                 "share": rest / full})
     rows.append({"part": "the whole step", "ns_per_cell": full, "share": 1.0})
     for row in rows:
         progress(f"{row['part']:>52} {row['ns_per_cell']:8.1f} ns/cell {100 * row['share']:6.1f} %")

@@ -65,7 +65,7 @@ class Plan:
     size_cm: float = 22.0
     dx_cm: float = 0.1
     volume_cm3: float | None = 500.0    # grow every pile to this volume (cm^3); None: to target_frac
-    target_frac: float = 0.9            # without a volume: grow until the mass-balance radius is this share of the half-side
+    target_frac: float = 0.9            # without a volume: grow until r(t) is this share of the half-side
     max_duration_s: float = 2000.0
     sample_every_s: float = 0.2
     snapshot_every_s: float = 5.0
