@@ -48,7 +48,8 @@ the centres ``STEP_CM`` apart and their windows inside the history:
   so one front, which labels one classifier window (10 s) intermittent, sets r2 only where
   10 s is a quarter of the time the pile takes to grow 1.25 cm;
 - **r3** (P3 -> P4, intermittent only): the first centre from r2 on from which the continuous
-  share stays at most ``CONTINUOUS_GONE`` (0.05) at every centre to the end of the history,
+  share stays at most ``CONTINUOUS_GONE`` (0.05), and the intermittent share at least
+  ``INTERMITTENT_MIN``, at every centre to the end of the history,
   with at least ``window_cm`` of centres after it; NaN (censored) when the run ends sooner;
 - the **continuous window** is [r1, r2) (to the end of the history when there is no r2):
   its width and its continuous share; width 0 where there is no r1.

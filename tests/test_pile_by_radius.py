@@ -107,6 +107,16 @@ def test_share_radii_without_a_continuous_window_give_a_direct_transition():
     assert got["longest_continuous_cm"] == 0.0
 
 
+def test_a_pile_that_stays_unstable_after_a_burst_of_fronts_has_no_r3():
+    """A burst of fronts on the small pile (r2), then unstable to the end with no continuous
+    river: the continuous share is gone throughout, but the pile is not intermittent only."""
+    parts = [(2.0, ["unstable"] * 10), (3.0, ["intermittent"] * 10), (8.0, ["unstable"] * 10)]
+    r, labels = _planted_labels(parts)
+    got = by_radius.share_radii(r, labels, np.ones(r.size, bool))
+    assert np.isnan(got["r1"]) and abs(got["r2"] - 2.0) < 0.3
+    assert np.isnan(got["r3"])
+
+
 def test_csv_and_flux_figure_carry_each_runs_radii(tmp_path):
     """The csv lists the runs by flux with their radii (blank where NaN); the flux figure is written."""
     import csv

@@ -35,7 +35,9 @@ shares of each label are taken over the settled samples whose foot radius lies w
   samples, and the samples to ``R2_HOLD_CM`` (1 cm) past it too (samples before r1 left out),
   so that one stop-up front does not set it;
 - **r3** (P3 -> P4): the first centre from r2 on from which the continuous share stays at
-  most ``CONTINUOUS_GONE`` (0.05) to the end, with at least a window of history after it;
+  most ``CONTINUOUS_GONE`` (0.05) and the intermittent share at least ``INTERMITTENT_MIN``
+  (0.25) to the end, with at least a window of history after it (an unstable pile is not
+  intermittent only);
 - the **continuous window** is [r1, r2): its width and its continuous share.
 
 :func:`transition_radii` is the older, first-sample reading (r2 is the first intermittent
@@ -277,7 +279,9 @@ def share_radii(radius_cm, labels, settled, window_cm: float = WINDOW_CM, step_c
             break
     r3 = math.nan
     if np.isfinite(r2):
-        gone = cont <= CONTINUOUS_GONE
+        # intermittent only: the continuous river gone for good and the intermittent share kept
+        # (a pile that stays unstable, its river never settled, has no r3)
+        gone = (cont <= CONTINUOUS_GONE) & (np.asarray(prof["intermittent"]) >= r2_min)
         for k in np.nonzero(centre >= r2 - 1e-9)[0]:
             if gone[k:].all():
                 r3 = float(centre[k]) if centre[-1] - centre[k] >= window_cm - 1e-9 else math.nan
