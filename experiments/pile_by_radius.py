@@ -73,8 +73,7 @@ from pathlib import Path
 import numpy as np
 
 from ca_river.observe import regimes
-from ca_river.observe.regimes import (STEP_CM, WINDOW_CM, regime_profile,  # noqa: F401 (the tests use them here)
-                                       share_radii)
+from ca_river.observe.regimes import STEP_CM, WINDOW_CM, regime_profile, share_radii
 from ca_river.observe.observables import footprint_radius_cm
 from ca_river.observe.river import turns_after_onset
 from ca_river.running.rundir import RunDir
