@@ -207,7 +207,7 @@ def make_params(scene: dict) -> Params:
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
         saltation=salt_on and flight > 0, impact_zone=zone,
         stir_quanta=_stir_quanta(scene, salt_cm_s, q_cm) if zone else 0,
-        stir_until=(math.ceil(pour_steps) if math.isfinite(pour_steps) else 2**62) if zone else 0, quenched_noise=rules["quenched_noise_deg"] > 0,
+        stir_until=_stir_until(pour_steps) if zone else 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
@@ -278,6 +278,12 @@ def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float, alon
         vel[nz, 0] = np.rint(p.salt_speed * di[nz] / d[nz])
         vel[nz, 1] = np.rint(p.salt_speed * dj[nz] / d[nz])
     p.jet_vel = vel
+
+
+def _stir_until(pour_steps: float) -> int:
+    """rules.impact_zone: the first step the funnel no longer pours, as an integer the kernels read
+    (2^62 for a funnel that pours the whole run)."""
+    return math.ceil(pour_steps) if math.isfinite(pour_steps) else 2**62
 
 
 def _stir_quanta(scene: dict, salt_cm_s: float, q_cm: float) -> int:

@@ -281,7 +281,7 @@ def share_radii(radius_cm, labels, settled, window_cm: float = WINDOW_CM, step_c
     if np.isfinite(r2):
         # intermittent only: the continuous river gone for good and the intermittent share kept
         # (a pile that stays unstable, its river never settled, has no r3)
-        gone = (cont <= CONTINUOUS_GONE) & (np.asarray(prof["intermittent"]) >= r2_min)
+        gone = (cont <= CONTINUOUS_GONE) & (prof["intermittent"] >= r2_min)
         for k in np.nonzero(centre >= r2 - 1e-9)[0]:
             if gone[k:].all():
                 r3 = float(centre[k]) if centre[-1] - centre[k] >= window_cm - 1e-9 else math.nan

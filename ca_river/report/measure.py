@@ -356,10 +356,11 @@ def _two_size_heaps(ev) -> list[dict]:
     return [r for r in (out.rows() if out else []) if _finite(r.get("coarse_share")) and r["coarse_share"] > 0]
 
 
-def _no_segregation(ev) -> str:
+def _no_segregation(ev, missing: str) -> str:
+    """Why a two-size check has no values: no segregation experiment, or ``missing`` in its table."""
     if ev.get("segregation") is None:
         return "the segregation experiment (two grain sizes) is not in a --fast report"
-    return "no two-size heap turned intermittent (no x_ci to split its layering at)"
+    return missing
 
 
 def _h6(ev, scene):
@@ -367,7 +368,9 @@ def _h6(ev, scene):
              and r["strat_std_after"] > 0]
     return [Check("layering of the two-size heaps before x_ci / after (rms of the coarse share down each column)",
                   "strata only once intermittent", None, [r["strat_std_before"] / r["strat_std_after"] for r in heaps],
-                  "", "strata_contrast", reason=_no_segregation(ev), source="segregation")]
+                  "", "strata_contrast", source="segregation",
+                  reason=_no_segregation(ev, "no two-size heap turned intermittent (no x_ci to split its "
+                                             "layering at)"))]
 
 
 def window_roughness_mm(profile_cm: np.ndarray, dx_cm: float, window_cm: float = 1.2) -> list[float]:
@@ -422,17 +425,18 @@ def _h7(ev, scene):
     why = ("the heaps at w = 4 mm are shorter than two 12 mm windows above the reading line" if kept else
            "the Hele-Shaw folder keeps no snapshots (a committed folder keeps its table only)")
     heaps = _two_size_heaps(ev)
+    no_heap = _no_segregation(ev, "no two-size heap has a roughness near the top and the foot")
     return [Check("rms elevation over 12 mm near the top (w = 4 mm heaps, last snapshot)", "about 0.1 mm", 0.1,
                   [p[1][0] for p in profiles], "mm", "roughness", reason=why),
             Check("rms elevation over 12 mm near the foot", "about 0.3 mm", 0.3, [p[1][-1] for p in profiles], "mm",
                   "roughness", reason=why),
             Check("the same near the foot, heaps of two grain sizes (segregation experiment)", "about 0.3 mm", 0.3,
-                  _column(heaps, "rough_foot_mm"), "mm", "roughness", reason=_no_segregation(ev),
+                  _column(heaps, "rough_foot_mm"), "mm", "roughness", reason=no_heap,
                   source="segregation"),
             Check("foot / top of the two-size heaps' rms", "about 3 (0.3 mm / 0.1 mm)", 3.0,
                   [r["rough_foot_mm"] / r["rough_top_mm"] for r in heaps
                    if _finite(r.get("rough_foot_mm")) and _finite(r.get("rough_top_mm")) and r["rough_top_mm"] > 0],
-                  "", "roughness", reason=_no_segregation(ev), source="segregation")]
+                  "", "roughness", reason=no_heap, source="segregation")]
 
 
 def _h8(ev, scene):

@@ -7,10 +7,11 @@ grains bounce off radially outward at ``material.restitution`` sqrt(2 g
 ``source.drop_height_cm``) (capped at vmax) and fly ``material.saltation_cm`` before they
 may settle; the cell's velocity and flight are the mass-weighted means.
 
-With ``rules.impact_zone`` (the default since session 7, issue 15) there is no flight counter: the rolling
-layer on the jet's cells (:func:`stirred_cells`) neither settles nor brakes, as a flying one
-(the falling grains keep it stirred), while the funnel pours (``source.pour_s``) and the layer is thinner than what the jet lays on its
-footprint in one flight time, h_c = F (``material.saltation_cm`` / bounce speed) / (pi a^2),
+With ``rules.impact_zone`` (session 7's candidate default, off for now: issue 15) there is no
+flight counter: the rolling layer on the jet's cells (:func:`stirred_cells`) neither settles
+nor brakes, as a flying one (the falling grains keep it stirred), while the funnel pours
+(``source.pour_s``) and the layer is thinner than what the jet lays on its footprint in one
+flight time, h_c = F (``material.saltation_cm`` / bounce speed) / (pi a^2),
 a = ``source.jet_radius_cm`` (the cm^2 of the jet, not of its cells: the same at every
 cell size); a thicker layer brakes and settles. The grains land with the bounce velocity.
 """
@@ -64,7 +65,8 @@ def pour(p, inject_before: int, inject_after: int, mobile, vel_x, vel_y, flight)
 
 
 def stirred_cells(p) -> np.ndarray:
-    """rules.impact_zone: a bool mask of the jet's cells (``p.jet_cells``), where the layer neither settles nor brakes."""
+    """rules.impact_zone: a bool mask of the jet's cells (``p.jet_cells``), where the layer neither
+    settles nor brakes."""
     mask = np.zeros((p.nx, p.ny), dtype=bool)
     cells = np.asarray(p.jet_cells, dtype=np.int64)
     mask[cells[:, 0], cells[:, 1]] = True
