@@ -291,13 +291,19 @@ def turns_of(time_s, radius_cm, azimuth_deg, labels) -> dict:
 
 
 def run_command(scene: dict) -> str:
-    """The command that grows the pile, rebuilt from its resolved scene (the grown piles differ
-    only in these keys)."""
-    keys = {"run.seed": scene["run"]["seed"], "run.duration_s": scene["run"]["duration_s"],
-            "lattice.size_cm": scene["lattice"]["size_cm"], "run.snapshot_every_s": scene["run"]["snapshot_every_s"],
-            "run.sample_every_s": scene["run"]["sample_every_s"], "source.flux_cm3_s": scene["source"]["flux_cm3_s"]}
+    """The command that grows the pile, rebuilt from its resolved scene: its seed, and a ``--set`` for
+    every key where it differs from the built-in ``river`` scene (so a rule switched on is in it)."""
+    from ca_river.model.scene import load_scene
+
+    river = load_scene("river")[0]
     exact = lambda val: f"{val:g}" if float(val).is_integer() else repr(float(val))      # 333.3333333333333 s
-    sets = " ".join(f"--set {key}={exact(val)}" for key, val in keys.items())
+    shown = lambda val: str(val).lower() if isinstance(val, bool) else (                 # noqa: E731
+        exact(val) if isinstance(val, (int, float)) else str(val))
+    sets = " ".join([f"--set run.seed={scene['run']['seed']}"] +       # the seed always, for the reader
+                    [f"--set {section}.{key}={shown(val)}"
+                     for section, keys in scene.items() if isinstance(keys, dict)
+                     for key, val in keys.items() if (section, key) != ("run", "seed")
+                     and river.get(section, {}).get(key) != val])
     return f"python -m ca_river.cli run river --threads 1 --quiet --out RUN {sets}"
 
 

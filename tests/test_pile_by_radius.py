@@ -137,3 +137,17 @@ def test_csv_and_flux_figure_carry_each_runs_radii(tmp_path):
     assert rows[0]["intermittent_6_7cm"] == "1.000" and rows[0]["intermittent_5_6cm"] == ""
     by_radius.draw_flux([("high", high), ("low", low)], str(tmp_path / "flux.png"))
     assert (tmp_path / "flux.png").stat().st_size > 1000
+
+
+def test_the_run_command_names_every_key_the_pile_changed():
+    """A rule switched on, the flux and the table are in the command; a key left at the river
+    scene's value is not (the seed always is)."""
+    from ca_river.model.scene import load_scene
+
+    scene = load_scene("river", ["source.flux_cm3_s=0.25", "lattice.size_cm=22", "rules.impact_zone=true",
+                                 "run.duration_s=333.3333333333333"])[0]
+    cmd = by_radius.run_command(scene)
+    for part in ("--set run.seed=3", "--set source.flux_cm3_s=0.25", "--set lattice.size_cm=22",
+                 "--set rules.impact_zone=true", "--set run.duration_s=333.3333333333333"):
+        assert part in cmd
+    assert "material." not in cmd and cmd.count("--set") == 5
