@@ -364,7 +364,7 @@ class EngineCore:
                 self._send(i, j, share)
                 if ti.static(self.use_species):
                     self._send_coarse(step, i, j, m, share)
-                vx_out, vy_out = ti_heading(frac, speed)
+                vx_out, vy_out = ti_heading(self.kp, frac, speed, vx, vy)
             if ti.static(self.use_flight):
                 self.flight2[i, j] = ti.max(self.flight[i, j] - 1, 0)
         self.vel2_x[i, j] = vx_out

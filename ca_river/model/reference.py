@@ -264,7 +264,7 @@ class ReferenceStepper:
         if self.counts_outflow:
             lost = sum(np.where(self.masks.nb(self.masks.outside, di, dj), s, 0) for (di, dj), s in zip(NEIGH8, shares))
             step_out = int(lost[lost > 0].sum())
-        vel2_x, vel2_y = transport.heading(fracs, speed, go)
+        vel2_x, vel2_y = transport.heading(p, fracs, speed, go, vx, vy)
         if coarse is not None:
             self._send_coarse(step_index, m2, coarse[0], shares, go)
         # the kernel writes flight2 only where mass moves; elsewhere it is never read

@@ -44,7 +44,7 @@ TERMS: tuple[Term, ...] = (
     Term("deposition", 1, ("rules.deposition_per_s", "rules.deposition_deficit", "rules.deposition_confined",
                            "rules.deposition_side_cm", "rules.thick_cm")),
     Term("erosion", 1, ("rules.erosion_per_s", "rules.thick_cm")),
-    Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent")),
+    Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent", "rules.heading_time_s")),
     Term("gravity", 2, ("rules.vector_gravity",)),
     Term("friction", 2, ("rules.thin_friction", "material.h_stop_cm", "boundary.wall_friction",
                          "material.runout_cm")),

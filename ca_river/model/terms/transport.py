@@ -7,9 +7,17 @@ toppling; inertia = ``rules.inertia``):
     w_k = max(0, (h + m - h_k - m_k) / d_k + inertia tan Phi1 (v . e_k) / vmax) ^ p
 
 with p = ``rules.flow_exponent`` (2 concentrates the flow on the steepest path; 1 is
-multiple-flow-direction). The layer then heads along the weights' mean direction,
-sum_k w_k e_k / |sum_k w_k e_k|, at its new speed: it keeps its direction blended with
-the steepest descent.
+multiple-flow-direction). The layer then heads towards the weights' mean direction,
+d = sum_k w_k e_k / |sum_k w_k e_k| (its direction blended with the steepest descent), at
+its new speed, turning from its old heading u = v / |v| at a rate per second, not per step
+(tau = ``rules.heading_time_s``, f = min(1, dt / tau)):
+
+    heading = ((1 - f) u + f d) / |(1 - f) u + f d|
+
+At f = 1 (a step of at least tau, the default step) the layer heads along d, as the rule
+did each step before; a heading reset each step relaxed twice as fast per second at
+courant 0.25 as at 0.5 (docs/model.md, "The river against the Courant number (session 7)").
+Only with ``rules.directional``; f < 1 is compiled only where a scene has it.
 """
 
 
@@ -18,6 +26,9 @@ import taichi as ti
 
 from ca_river.model.params import INV_DIST, UNIT8, VEL_ONE
 from ca_river.model.terms.intmath import isqrt, sdiv, ti_isqrt, ti_sdiv
+
+#: f = 1 in the 16-bit fixed point of ``heading_keep_q16`` (the share 1 - f of the old heading kept).
+_ONE = 1 << 16
 
 
 @ti.func
@@ -46,8 +57,9 @@ def weight(p, drop, vx, vy, k: int):
 
 
 @ti.func
-def ti_heading(frac, speed):
-    """The velocity (vx, vy) of a layer moving at ``speed`` along the weights' mean direction."""
+def ti_heading(p: ti.template(), frac, speed, vx, vy):
+    """The velocity of a layer moving at ``speed`` towards the weights' mean direction from its
+    velocity (``vx``, ``vy``) before the step."""
     dir_x = ti.i64(0)
     dir_y = ti.i64(0)
     for k in ti.static(range(8)):
@@ -55,15 +67,33 @@ def ti_heading(frac, speed):
         dir_x += part * ti.static(UNIT8[k][0])
         dir_y += part * ti.static(UNIT8[k][1])
     norm = ti_isqrt(dir_x * dir_x + dir_y * dir_y)
-    vx = 0
-    vy = 0
+    vx_out = 0
+    vy_out = 0
     if norm > 0:
-        vx = ti.cast(ti_sdiv(dir_x * speed, norm), ti.i32)
-        vy = ti.cast(ti_sdiv(dir_y * speed, norm), ti.i32)
-    return vx, vy
+        if ti.static(p.on("heading_keep_q16")):
+            dir_x, dir_y, norm = ti_kept_direction(p, dir_x, dir_y, norm, vx, vy)
+        vx_out = ti.cast(ti_sdiv(dir_x * speed, norm), ti.i32)
+        vy_out = ti.cast(ti_sdiv(dir_y * speed, norm), ti.i32)
+    return vx_out, vy_out
 
 
-def heading(fracs, speed, go):
+@ti.func
+def ti_kept_direction(p: ti.template(), dir_x, dir_y, norm, vx, vy):
+    """(1 - f) u + f d and its length, u the old heading and d = dir / norm (VEL_ONE = 1);
+    ``dir`` itself where the layer had no heading or the two cancel."""
+    keep = p.heading_keep_q16[None]
+    old = ti_isqrt(vx * vx + vy * vy)
+    out_x, out_y, out_n = dir_x, dir_y, norm
+    if old > 0:
+        hx = ti_sdiv(vx * VEL_ONE, old) * keep + ti_sdiv(dir_x * VEL_ONE, norm) * (_ONE - keep)
+        hy = ti_sdiv(vy * VEL_ONE, old) * keep + ti_sdiv(dir_y * VEL_ONE, norm) * (_ONE - keep)
+        hn = ti_isqrt(hx * hx + hy * hy)
+        if hn > 0:
+            out_x, out_y, out_n = hx, hy, hn
+    return out_x, out_y, out_n
+
+
+def heading(p, fracs, speed, go, vx, vy):
     """:func:`ti_heading` for every cell that moves (``go``); 0 elsewhere."""
     dir_x = np.zeros(speed.shape, dtype=np.int64)
     dir_y = np.zeros(speed.shape, dtype=np.int64)
@@ -73,5 +103,19 @@ def heading(fracs, speed, go):
     norm = isqrt(dir_x * dir_x + dir_y * dir_y)
     turn = go & (norm > 0)
     norm_safe = np.where(turn, norm, 1)
+    if p.heading_keep_q16 > 0:
+        dir_x, dir_y, norm_safe = kept_direction(p, dir_x, dir_y, norm_safe, vx, vy)
     return (np.where(turn, sdiv(dir_x * speed, norm_safe), 0),
             np.where(turn, sdiv(dir_y * speed, norm_safe), 0))
+
+
+def kept_direction(p, dir_x, dir_y, norm_safe, vx, vy):
+    """:func:`ti_kept_direction` for every cell (``norm_safe``: 1 where there is no direction)."""
+    keep = p.heading_keep_q16
+    old = isqrt(vx * vx + vy * vy)
+    old_safe = np.where(old > 0, old, 1)
+    hx = sdiv(vx * VEL_ONE, old_safe) * keep + sdiv(dir_x * VEL_ONE, norm_safe) * (_ONE - keep)
+    hy = sdiv(vy * VEL_ONE, old_safe) * keep + sdiv(dir_y * VEL_ONE, norm_safe) * (_ONE - keep)
+    hn = isqrt(hx * hx + hy * hy)
+    use = (old > 0) & (hn > 0)
+    return np.where(use, hx, dir_x), np.where(use, hy, dir_y), np.where(use, hn, norm_safe)
