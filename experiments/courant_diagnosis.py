@@ -12,7 +12,10 @@ and Phi0: no failure, the layer keeps moving):
   whatever the step); closed edges (``boundary.kind=box``), so the plane does not fail at its edges;
 - ``stream``: a narrow strip (``--width`` cells) moving down the fall line; its lateral
   spread (the standard deviation across the fall line) and how far its centre of mass
-  went, against time.
+  went, against time;
+- ``failure``: a plane just below Phi0 with a notch cut at its foot; how far up the plane
+  the static ground has failed against time (a front that climbs one cell per step climbs
+  dx / dt = vmax / courant per second).
 
 Example::
 
@@ -109,6 +112,27 @@ def stream_run(courant, args):
     return rows
 
 
+def failure_run(courant, args):
+    """How far up a plane at ``--slope-deg`` (just below Phi0) its static ground has failed (cm),
+    against time, after a notch ``--notch`` cells deep is cut at its foot."""
+    eng = plane_engine(courant, args.size)
+    p = eng.p
+    h = plane(p, args.slope_deg, 0.0)
+    qpc = round(p.dx_cm / p.q_cm)
+    foot = p.nx - 3
+    h[foot:, :] = np.maximum(h[foot:, :] - args.notch * qpc, 0)
+    zeros = np.zeros((p.nx, p.ny), np.int32)
+    eng.load_state({"static": h, "mobile": zeros, "vel_x": zeros, "vel_y": zeros})
+    rows = []
+    for t in args.times:
+        eng.advance(int(round(t / p.dt_s)) - eng.step_count)
+        st = eng.state()
+        lowered = (st["static"] < h)[:foot, p.ny // 2]
+        reach = (foot - np.nonzero(lowered)[0].min()) * p.dx_cm if lowered.any() else 0.0
+        rows.append((t, reach, st["mobile"].sum() * p.quanta_volume_cm3))
+    return rows
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--courant", type=float, nargs="+", default=[0.25, 0.5, 1.0])
@@ -119,12 +143,16 @@ def main(argv=None) -> None:
     ap.add_argument("--speed", type=float, default=0.5, help="launch speed (fraction of vmax)")
     ap.add_argument("--width", type=float, default=2.0, help="strip width (cells)")
     ap.add_argument("--times", type=float, nargs="+", default=[0.02, 0.05, 0.1, 0.15])
-    ap.add_argument("--what", choices=["turn", "stream"], default="turn")
+    ap.add_argument("--notch", type=float, default=2.0, help="depth of the notch at the foot (cells; failure)")
+    ap.add_argument("--what", choices=["turn", "stream", "failure"], default="turn")
     args = ap.parse_args(argv)
     for courant in args.courant:
         if args.what == "turn":
             for t, ang, sp in turn_run(courant, args):
                 print(f"turn courant={courant} t={t:.3f}s heading={ang:6.1f}deg speed={sp:5.1f}cm/s")
+        elif args.what == "failure":
+            for t, reach, mobile in failure_run(courant, args):
+                print(f"failure courant={courant} t={t:.4f}s failed_up_to={reach:5.2f}cm rolling={mobile:6.3f}cm3")
         else:
             for t, x, ys, kept in stream_run(courant, args):
                 print(f"stream courant={courant} az={args.azimuth} t={t:.3f}s travel={x:5.2f}cm "

@@ -48,7 +48,7 @@ from ca_river.model.terms.blocks import ti_block_cell, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
 from ca_river.model.terms.deposition import ti_confined, ti_pond_rate
 from ca_river.model.terms.erosion import ti_lifted
-from ca_river.model.terms.failure import ti_fails, ti_released
+from ca_river.model.terms.failure import ti_failure_tick, ti_fails, ti_released
 from ca_river.model.terms.friction import ti_bounded, ti_brake, ti_brake_with
 from ca_river.model.terms.gather import ti_gather
 from ca_river.model.terms.gravity import ti_gained_speed
@@ -287,7 +287,7 @@ class EngineCore:
         visited: its h2, m2 equal its h, m (it changed nothing in the step it fell asleep, and
         nothing has touched it since), its shares and velocity scratch are zero."""
         if ti.static(pass_ == 1):
-            self._exchange(i, j)
+            self._exchange(step, i, j)
         if ti.static(pass_ == 2):
             self._motion(step, i, j)
         if ti.static(pass_ == 3):
@@ -295,7 +295,7 @@ class EngineCore:
                 self._gather(i, j)
 
     @ti.func
-    def _exchange(self, i, j):
+    def _exchange(self, step, i, j):
         """Pass 1: failure of static ground, or settling and erosion of a rolling layer."""
         hc = self.static[i, j]
         mc = self.mobile[i, j]
@@ -306,11 +306,14 @@ class EngineCore:
             rest = self._rest(i, j)
             steepest, surface, capacity, release, room = ti_survey(self, i, j, rest)
             if ti_fails(steepest, rest):
-                x = ti.cast(ti_released(release, hc), ti.i32)
-                h_new = hc - x
-                m_new = mc + x
-                if mc > 0:  # released grains start at rest
-                    self._join_at_rest(i, j, mc, m_new)
+                if ti_failure_tick(self.kp, step):
+                    x = ti.cast(ti_released(release, hc), ti.i32)
+                    h_new = hc - x
+                    m_new = mc + x
+                    if mc > 0:  # released grains start at rest
+                        self._join_at_rest(i, j, mc, m_new)
+                elif ti.static(self.use_skip):
+                    ti_wake_around(self, i, j)   # it fails at its next tick: keep its block awake
             elif mc > 0:
                 slow = self._is_slow(i, j)
                 thick = ti_is_thick(self.kp, mc)

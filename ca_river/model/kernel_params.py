@@ -25,7 +25,7 @@ from ca_river.model.params import Params
 #: The integer constants the kernels read from fields at run time (all i64: a 4-byte 0-D field
 #: beside i64 ones corrupted the state on the software Vulkan device).
 RUN_TIME = ("rest_slope", "stop_slope", "relax_drop", "h_stop_quanta", "vmax", "stop_speed",
-            "gravity_gain", "inertia_slope", "heading_keep_q16", "friction", "flight_steps", "erosion_q16",
+            "gravity_gain", "inertia_slope", "heading_keep_q16", "failure_skip_q16", "friction", "flight_steps", "erosion_q16",
             "thick_quanta", "deposition_q16", "deposition_side_quanta", "wall_friction_slope", "gap_quanta", "coarse_q16", "active_quanta",
             "sieve_quanta", "h_stop_extra", "shift_cf", "shift_fc", "shift_cc")
 

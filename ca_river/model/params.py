@@ -95,6 +95,7 @@ class Params:
     mirror: bool = False              # the random fields reflected about the midline x = 0 (i -> nx - 1 - i)
     flow_exponent: int = 1
     heading_keep_q16: int = 0         # terms/transport.py: share 1 - f of the old heading kept per step / 65536; 0: reset each step
+    failure_skip_q16: int = 0         # terms/failure.py: 1 - r, r = min(1, dt / rules.failure_time_s) / 65536; 0: fails every step
     erosion_q16: int = 0              # erosion per step (rules.erosion_per_s * dt), fixed point / 65536
     thick_quanta: int = 0             # layers thicker than this settle only below Phi1 (and alone erode); 0: off
     deposition_q16: int = 0           # terms/deposition.py: pond deposition rate of thick layers / 65536; 0: off
@@ -139,16 +140,18 @@ def tan_slope(angle_deg: float, quanta_per_cell: int) -> int:
     return round(math.tan(math.radians(angle_deg)) * quanta_per_cell * SLOPE_ONE)
 
 
-def heading_keep_q16(time_s: float, dt_s: float) -> int:
-    """The share 1 - f of its old heading a layer keeps in a step, f = min(1, dt / tau), in 1/65536.
+def short_step_q16(time_s: float, dt_s: float) -> int:
+    """1 - min(1, dt / tau) in 1/65536, tau = ``time_s``: how far a step of ``dt_s`` falls short of
+    the time a rule takes to act once (0 at a step of at least tau, and for tau = 0).
 
-    tau = ``rules.heading_time_s``: the heading turns towards the transport weights' mean
-    direction at a rate per second (:mod:`~ca_river.model.terms.transport`); 0 at a step of at
-    least tau (the heading is the weights' direction) and for tau = 0.
+    It makes a rule that acted once per step act at a rate per second: the heading keeps this
+    share of its old direction in a step (``rules.heading_time_s``, :mod:`~.terms.transport`),
+    and static ground may fail in all but this share of the steps (``rules.failure_time_s``,
+    :mod:`~.terms.failure`).
 
     Examples
     --------
-    >>> heading_keep_q16(0.0022, 0.5 * 0.1 / 22.5757), heading_keep_q16(0.0022, 0.25 * 0.1 / 22.5757)
+    >>> short_step_q16(0.0022, 0.5 * 0.1 / 22.5757), short_step_q16(0.0022, 0.25 * 0.1 / 22.5757)
     (0, 32548)
     """
     if time_s <= 0.0:
@@ -216,7 +219,8 @@ def make_params(scene: dict) -> Params:
         salt_speed=round(salt_cm_s * vel_per_cm_s), flight_steps=flight,
         random=rules["random"], directional=rules["directional"], thin_layer=rules["thin_layer"],
         thin_friction=rules["thin_friction"], rest_static=rules["rest_static"], vector_gravity=rules["vector_gravity"], flow_exponent=rules["flow_exponent"],
-        heading_keep_q16=heading_keep_q16(rules["heading_time_s"], dt) if rules["directional"] else 0,
+        heading_keep_q16=short_step_q16(rules["heading_time_s"], dt) if rules["directional"] else 0,
+        failure_skip_q16=short_step_q16(rules["failure_time_s"], dt),
         erosion_q16=erosion_q16(rules["erosion_per_s"], dt),
         thick_quanta=round(rules["thick_cm"] / q_cm), deposition_q16=erosion_q16(rules["deposition_per_s"], dt),
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],

@@ -184,7 +184,7 @@ class ReferenceStepper:
             engine keeps it in (the engine would wrap it); the state is then left as it was.
         """
         vel_x, vel_y = self.vel_x.copy(), self.vel_y.copy()
-        h2, m2, surface = self._exchange(vel_x, vel_y)                          # 1
+        h2, m2, surface = self._exchange(step_index, vel_x, vel_y)                        # 1
         coarse = self._species_exchange(step_index, h2) if self.two_sizes else None   # 2, first (two sizes)
         shares, vel2_x, vel2_y, flight2, step_out = self._motion(step_index, h2, m2, surface, vel_x, vel_y, coarse)  # 2
         mass, vx_new, vy_new, fly_new = gather.gather(self.masks, m2, shares, vel2_x, vel2_y, flight2)      # 3
@@ -210,15 +210,16 @@ class ReferenceStepper:
             self.total_in_c += step_in_c
             self.total_out_c += self._coarse_out
 
-    def _exchange(self, vel_x, vel_y):
+    def _exchange(self, step_index, vel_x, vel_y):
         """Pass 1 (updates ``vel_x``, ``vel_y`` in place where grains join at rest)."""
         p, h, m, rest, active = self.p, self.static, self.mobile, self.rest, self.active
         steepest, surface, capacity, release, room = survey(self.masks, p, h, m, rest)
         surface = np.where(active, surface, 0)
         failing = active & failure.fails(steepest, rest)
+        releasing = failing & failure.failure_tick(p, step_index)   # the others wait for their tick
         x = failure.released(release, h)
-        h2, m2 = np.where(failing, h - x, h), np.where(failing, m + x, m)
-        joined = failing & (m > 0)
+        h2, m2 = np.where(releasing, h - x, h), np.where(releasing, m + x, m)
+        joined = releasing & (m > 0)
         layer = active & ~failing & (m > 0)
         slow = self.vel_x * self.vel_x + self.vel_y * self.vel_y <= p.stop_speed * p.stop_speed
         landed = (self.flight <= 0) if self.use_flight else True

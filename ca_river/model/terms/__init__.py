@@ -38,7 +38,7 @@ class Term:
 
 TERMS: tuple[Term, ...] = (
     Term("survey", 1),
-    Term("failure", 1, ("material.rest_angle_deg", "rules.relax_deg", "rules.quenched_noise_deg")),
+    Term("failure", 1, ("material.rest_angle_deg", "rules.relax_deg", "rules.quenched_noise_deg", "rules.failure_time_s")),
     Term("settling", 1, ("material.stop_angle_deg", "material.stop_speed_cm_s", "rules.rest_static",
                          "rules.thin_layer", "material.h_stop_cm", "rules.thick_cm")),
     Term("deposition", 1, ("rules.deposition_per_s", "rules.deposition_deficit", "rules.deposition_confined",
