@@ -11,8 +11,9 @@ and Phi0: no failure, the layer keeps moving):
   (physics: it turns towards the fall line at g sin(Delta) tan(slope) / |v| per second,
   whatever the step); closed edges (``boundary.kind=box``), so the plane does not fail at its edges;
 - ``stream``: a narrow strip (``--width`` cells) moving down the fall line; its lateral
-  spread (the standard deviation across the fall line) and how far its centre of mass
-  went, against time;
+  spread (the standard deviation across the fall line, and along it: donor-cell diffusion,
+  D ~ v dx (1 - C) / 2, spreads along the motion) and how far its centre of mass went,
+  against time;
 - ``failure``: a plane just below Phi0 with a notch cut at its foot; how far up the plane
   the static ground has failed against time (a front that climbs one cell per step climbs
   dx / dt = vmax / courant per second).
@@ -85,7 +86,7 @@ def turn_run(courant, args):
 
 
 def stream_run(courant, args):
-    """Lateral spread (cm) and centre of mass travel (cm) of a strip moving down the fall line."""
+    """Centre of mass travel, spread across and along (cm) of a strip moving down the fall line."""
     eng = plane_engine(courant, args.size)
     p = eng.p
     a = math.radians(args.azimuth)
@@ -108,7 +109,8 @@ def stream_run(courant, args):
         x_along = (m * along).sum() / total
         y_mean = (m * across).sum() / total
         y_std = math.sqrt(max((m * (across - y_mean) ** 2).sum() / total, 0))
-        rows.append((t, x_along * p.dx_cm, y_std * p.dx_cm, total / (strip.sum() * args.thick)))
+        x_std = math.sqrt(max((m * (along - x_along) ** 2).sum() / total, 0))
+        rows.append((t, x_along * p.dx_cm, y_std * p.dx_cm, x_std * p.dx_cm, total / (strip.sum() * args.thick)))
     return rows
 
 
@@ -154,9 +156,9 @@ def main(argv=None) -> None:
             for t, reach, mobile in failure_run(courant, args):
                 print(f"failure courant={courant} t={t:.4f}s failed_up_to={reach:5.2f}cm rolling={mobile:6.3f}cm3")
         else:
-            for t, x, ys, kept in stream_run(courant, args):
+            for t, x, ys, xs, kept in stream_run(courant, args):
                 print(f"stream courant={courant} az={args.azimuth} t={t:.3f}s travel={x:5.2f}cm "
-                      f"spread={ys:5.3f}cm moving={kept:4.2f}")
+                      f"spread_across={ys:5.3f}cm spread_along={xs:5.3f}cm moving={kept:4.2f}")
 
 
 if __name__ == "__main__":

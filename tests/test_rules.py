@@ -106,7 +106,8 @@ def test_scene_compiles_only_what_it_enables():
                                       ["boundary.kind=box"],
                                       ["boundary.kind=hele_shaw", "lattice.size_cm=12", "boundary.gap_cm=0.4",
                                        "boundary.wall_friction=0.3", "observe.river=false"],
-                                      ["rules.preset=no_hysteresis"]])
+                                      ["rules.preset=no_hysteresis"],
+                                      ["numerics.courant=0.25"]])   # failing cells wait for their tick
 def test_skipping_frozen_blocks_changes_no_bit(boundary):
     # a pile on a table wider than it, so that many blocks sleep; pour, then let it settle
     sets = ["lattice.size_cm=6", "source.flux_cm3_s=1.0", "source.pour_s=5"] + boundary
@@ -159,3 +160,32 @@ def test_few_awake_blocks_step_serially_with_the_same_bits():
     assert ca == cb and ca[0] > 0
     for key in a:
         assert np.array_equal(a[key], b[key]), key
+
+
+def _notched_plane(courant):
+    """An engine on a closed 3 cm table of static ground falling at 36 deg along +i (just below
+    Phi0), with a notch three cells deep cut at its foot, and that state."""
+    eng = build(["boundary.kind=box", "lattice.size_cm=3", "source.flux_cm3_s=0", "rules.quenched_noise_deg=0",
+                 f"numerics.courant={courant}"])
+    p = eng.p
+    qpc = round(p.dx_cm / p.q_cm)
+    rise = np.rint((p.nx - 1 - np.arange(p.nx)) * np.tan(np.radians(36.0)) * qpc).astype(np.int32) + 4 * qpc
+    static = np.repeat(rise[:, None], p.ny, axis=1)
+    static[p.nx - 3:] -= 3 * qpc
+    zeros = np.zeros_like(static)
+    eng.load_state({"static": static, "mobile": zeros, "vel_x": zeros, "vel_y": zeros})
+    return eng, static
+
+
+def test_a_failure_front_climbs_as_far_in_the_same_time_at_either_courant_number():
+    # failure in every step made the front climb one step's reach per step: at courant 0.25
+    # 1.2 cm in 9 ms against 0.8 cm at 0.5 (docs/model.md, session 7); rules.failure_time_s
+    # makes it a rate per second
+    reach = []
+    for courant in (0.5, 0.25):
+        eng, before = _notched_plane(courant)
+        eng.advance(steps_for(eng, 0.009))
+        lowered = (eng.state()["static"] < before)[: eng.p.nx - 3, eng.p.ny // 2]
+        assert lowered.any()
+        reach.append(eng.p.nx - 3 - np.nonzero(lowered)[0].min())
+    assert reach[0] >= 4 and abs(reach[1] - reach[0]) <= 1, reach
