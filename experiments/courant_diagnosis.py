@@ -67,7 +67,7 @@ def heading_of(st, mask) -> tuple[float, float]:
 
 def turn_run(courant, args):
     """Heading (deg from the fall line +x) and speed (cm/s) of a sheet launched along +y."""
-    eng = plane_engine(courant, args.size)
+    eng = plane_engine(courant, args.size, args.sets)
     p = eng.p
     st = {"static": plane(p, args.slope_deg, 0.0)}
     st["mobile"] = np.full((p.nx, p.ny), args.thick, np.int32)
@@ -87,7 +87,7 @@ def turn_run(courant, args):
 
 def stream_run(courant, args):
     """Centre of mass travel, spread across and along (cm) of a strip moving down the fall line."""
-    eng = plane_engine(courant, args.size)
+    eng = plane_engine(courant, args.size, args.sets)
     p = eng.p
     a = math.radians(args.azimuth)
     st = {"static": plane(p, args.slope_deg, args.azimuth)}
@@ -117,7 +117,7 @@ def stream_run(courant, args):
 def failure_run(courant, args):
     """How far up a plane at ``--slope-deg`` (just below Phi0) its static ground has failed (cm),
     against time, after a notch ``--notch`` cells deep is cut at its foot."""
-    eng = plane_engine(courant, args.size)
+    eng = plane_engine(courant, args.size, args.sets)
     p = eng.p
     h = plane(p, args.slope_deg, 0.0)
     qpc = round(p.dx_cm / p.q_cm)
@@ -146,6 +146,8 @@ def main(argv=None) -> None:
     ap.add_argument("--width", type=float, default=2.0, help="strip width (cells)")
     ap.add_argument("--times", type=float, nargs="+", default=[0.02, 0.05, 0.1, 0.15])
     ap.add_argument("--notch", type=float, default=2.0, help="depth of the notch at the foot (cells; failure)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scene key for every engine (repeatable)")
     ap.add_argument("--what", choices=["turn", "stream", "failure"], default="turn")
     args = ap.parse_args(argv)
     for courant in args.courant:
