@@ -47,7 +47,7 @@ from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
 from ca_river.model.terms.blocks import ti_block_cell, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
 from ca_river.model.terms.deposition import ti_confined, ti_pond_rate
-from ca_river.model.terms.erosion import ti_lifted
+from ca_river.model.terms.erosion import ti_erosion_draw, ti_lifted
 from ca_river.model.terms.failure import ti_failure_tick, ti_fails, ti_released
 from ca_river.model.terms.friction import ti_bounded, ti_brake, ti_brake_with
 from ca_river.model.terms.gather import ti_gather
@@ -330,7 +330,8 @@ class EngineCore:
                     h_new = hc + dep
                     m_new = mc - dep
                 if ti.static(self.kp.on("erosion_q16")):
-                    ero = ti.cast(ti_lifted(self.kp, hc, mc, steepest, room, slow, thick), ti.i32)
+                    ero = ti.cast(ti_lifted(self.kp, hc, mc, steepest, room, slow, thick,
+                                               ti_erosion_draw(self, step, i, j)), ti.i32)
                     if ero > 0:
                         h_new = hc - ero
                         m_new = mc + ero
