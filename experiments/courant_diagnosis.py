@@ -10,6 +10,10 @@ and Phi0: no failure, the layer keeps moving):
   ``--speed`` of vmax; the mass-weighted heading of the sheet's central part against time
   (physics: it turns towards the fall line at g sin(Delta) tan(slope) / |v| per second,
   whatever the step); closed edges (``boundary.kind=box``), so the plane does not fail at its edges;
+- ``slide``: the same sheet launched down the fall line; its acceleration (physics:
+  g (tan(slope) - mu(m)), the same at any step; every integer division of the velocity,
+  rounded towards zero, takes up to one velocity unit (dx / 4096 per step) a step: a drag
+  of dx / (4096 dt^2) that grows fourfold when the step halves);
 - ``stream``: a narrow strip (``--width`` cells) moving down the fall line; its lateral
   spread (the standard deviation across the fall line, and along it: donor-cell diffusion,
   D ~ v dx (1 - C) / 2, spreads along the motion) and how far its centre of mass went,
@@ -65,14 +69,16 @@ def heading_of(st, mask) -> tuple[float, float]:
     return math.degrees(math.atan2(vy, vx)), math.hypot(vx, vy)
 
 
-def turn_run(courant, args):
-    """Heading (deg from the fall line +x) and speed (cm/s) of a sheet launched along +y."""
+def turn_run(courant, args, launch_deg=90.0):
+    """Heading (deg from the fall line +x) and speed (cm/s) of a sheet launched at ``launch_deg``
+    from the fall line (90: across the slope, along +y)."""
     eng = plane_engine(courant, args.size, args.sets)
     p = eng.p
     st = {"static": plane(p, args.slope_deg, 0.0)}
     st["mobile"] = np.full((p.nx, p.ny), args.thick, np.int32)
-    st["vel_x"] = np.zeros((p.nx, p.ny), np.int32)
-    st["vel_y"] = np.full((p.nx, p.ny), round(args.speed * p.vmax), np.int32)
+    v, a = round(args.speed * p.vmax), math.radians(launch_deg)
+    st["vel_x"] = np.full((p.nx, p.ny), round(v * math.cos(a)), np.int32)
+    st["vel_y"] = np.full((p.nx, p.ny), round(v * math.sin(a)), np.int32)
     eng.load_state(st)
     c = p.nx // 2
     box = np.zeros((p.nx, p.ny), bool)
@@ -148,10 +154,15 @@ def main(argv=None) -> None:
     ap.add_argument("--notch", type=float, default=2.0, help="depth of the notch at the foot (cells; failure)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="a scene key for every engine (repeatable)")
-    ap.add_argument("--what", choices=["turn", "stream", "failure"], default="turn")
+    ap.add_argument("--what", choices=["turn", "slide", "stream", "failure"], default="turn")
     args = ap.parse_args(argv)
     for courant in args.courant:
-        if args.what == "turn":
+        if args.what == "slide":
+            rows = turn_run(courant, args, launch_deg=0.0)
+            for (t0, _, v0), (t1, _, v1) in zip(rows, rows[1:]):
+                print(f"slide courant={courant} t={t0:.3f}-{t1:.3f}s speed={v0:5.2f}->{v1:5.2f}cm/s "
+                      f"acceleration={(v1 - v0) / (t1 - t0):6.1f}cm/s2")
+        elif args.what == "turn":
             for t, ang, sp in turn_run(courant, args):
                 print(f"turn courant={courant} t={t:.3f}s heading={ang:6.1f}deg speed={sp:5.1f}cm/s")
         elif args.what == "failure":

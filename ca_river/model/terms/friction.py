@@ -24,7 +24,7 @@ what they held: negative rolling layers).
 import numpy as np
 import taichi as ti
 
-from ca_river.model.terms.intmath import sdiv, ti_sdiv
+from ca_river.model.terms.intmath import rdiv, ti_rdiv
 
 _SHIFT = 1 << 32
 
@@ -41,12 +41,12 @@ def ti_brake_with(eng: ti.template(), m, rest, c):
     brake = ti.i64(0)
     if ti.static(eng.kp.thin_friction):
         mu = eng.kp.stop_slope[None] + (rest - eng.kp.stop_slope[None]) * c // (ti.i64(m) + c)
-        brake = ti_sdiv(mu * eng.kp.gravity_gain[None], ti.i64(_SHIFT))
+        brake = ti_rdiv(mu * eng.kp.gravity_gain[None], ti.i64(_SHIFT))
     else:
         brake = eng.kp.friction[None]
     if ti.static(eng.use_wall_friction):
         mu_w = eng.kp.wall_friction_slope[None] * ti.i64(m) // eng.kp.gap_quanta[None]
-        brake += ti_sdiv(mu_w * eng.kp.gravity_gain[None], ti.i64(_SHIFT))
+        brake += ti_rdiv(mu_w * eng.kp.gravity_gain[None], ti.i64(_SHIFT))
     return brake
 
 
@@ -59,11 +59,11 @@ def brake_with(p, m, rest, go, c):
     """:func:`ti_brake_with` for every cell (``c``: a scalar or an array)."""
     if p.thin_friction:
         mu = p.stop_slope + (rest - p.stop_slope) * c // np.where(go, m + c, 1)
-        loss = sdiv(mu * p.gravity_gain, _SHIFT)
+        loss = rdiv(mu * p.gravity_gain, _SHIFT)
     else:
         loss = np.full(m.shape, p.friction, dtype=np.int64)
     if p.wall_friction_slope > 0:
-        loss = loss + sdiv(p.wall_friction_slope * m // p.gap_quanta * p.gravity_gain, _SHIFT)
+        loss = loss + rdiv(p.wall_friction_slope * m // p.gap_quanta * p.gravity_gain, _SHIFT)
     return loss
 
 

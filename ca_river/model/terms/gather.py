@@ -13,7 +13,7 @@ import taichi as ti
 
 from ca_river.model.params import NEIGH8
 from ca_river.model.terms.boundaries import pad, ti_inside
-from ca_river.model.terms.intmath import sdiv, ti_sdiv
+from ca_river.model.terms.intmath import rdiv, ti_rdiv
 
 
 @ti.func
@@ -45,8 +45,8 @@ def ti_gather(eng: ti.template(), i, j):
     vy = 0
     flight = 0
     if mass > 0:
-        vx = ti.cast(ti_sdiv(mom_x, mass), ti.i32)
-        vy = ti.cast(ti_sdiv(mom_y, mass), ti.i32)
+        vx = ti.cast(ti_rdiv(mom_x, mass), ti.i32)
+        vy = ti.cast(ti_rdiv(mom_y, mass), ti.i32)
         flight = ti.cast(fly // mass, ti.i32)
     return mass, vx, vy, flight
 
@@ -72,4 +72,4 @@ def gather(masks, m2, shares, vel2_x, vel2_y, flight2):
     has = mass > 0
     mass_safe = np.where(has, mass, 1)
     flight = np.where(has, fly // mass_safe, 0) if fly is not None else None
-    return mass, np.where(has, sdiv(mom_x, mass_safe), 0), np.where(has, sdiv(mom_y, mass_safe), 0), flight
+    return mass, np.where(has, rdiv(mom_x, mass_safe), 0), np.where(has, rdiv(mom_y, mass_safe), 0), flight

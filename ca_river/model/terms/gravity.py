@@ -11,7 +11,7 @@
 
 import taichi as ti
 
-from ca_river.model.terms.intmath import isqrt, sdiv, ti_isqrt, ti_sdiv
+from ca_river.model.terms.intmath import isqrt_near, rdiv, ti_isqrt_near, ti_rdiv
 
 _SHIFT = 1 << 32
 
@@ -24,11 +24,11 @@ def ti_gained_speed(p: ti.template(), vx, vy, speed, surface, dropq):
     if ti.static(p.vector_gravity):
         gx = (2 * (dropq[0] - dropq[1]) + (dropq[4] - dropq[7]) + (dropq[5] - dropq[6])) * 8192
         gy = (2 * (dropq[2] - dropq[3]) + (dropq[4] - dropq[7]) + (dropq[6] - dropq[5])) * 8192
-        nvx = vx + ti_sdiv(gx * p.gravity_gain[None], ti.i64(_SHIFT))
-        nvy = vy + ti_sdiv(gy * p.gravity_gain[None], ti.i64(_SHIFT))
-        new_speed = ti_isqrt(nvx * nvx + nvy * nvy)
+        nvx = vx + ti_rdiv(gx * p.gravity_gain[None], ti.i64(_SHIFT))
+        nvy = vy + ti_rdiv(gy * p.gravity_gain[None], ti.i64(_SHIFT))
+        new_speed = ti_isqrt_near(nvx * nvx + nvy * nvy)
     else:
-        new_speed = speed + ti_sdiv(surface * p.gravity_gain[None], ti.i64(_SHIFT))
+        new_speed = speed + ti_rdiv(surface * p.gravity_gain[None], ti.i64(_SHIFT))
     return new_speed
 
 
@@ -37,7 +37,7 @@ def gained_speed(p, vx, vy, speed, surface, dropq):
     if p.vector_gravity:
         gx = (2 * (dropq[0] - dropq[1]) + (dropq[4] - dropq[7]) + (dropq[5] - dropq[6])) * 8192
         gy = (2 * (dropq[2] - dropq[3]) + (dropq[4] - dropq[7]) + (dropq[6] - dropq[5])) * 8192
-        nvx = vx + sdiv(gx * p.gravity_gain, _SHIFT)
-        nvy = vy + sdiv(gy * p.gravity_gain, _SHIFT)
-        return isqrt(nvx * nvx + nvy * nvy)
-    return speed + sdiv(surface * p.gravity_gain, _SHIFT)
+        nvx = vx + rdiv(gx * p.gravity_gain, _SHIFT)
+        nvy = vy + rdiv(gy * p.gravity_gain, _SHIFT)
+        return isqrt_near(nvx * nvx + nvy * nvy)
+    return speed + rdiv(surface * p.gravity_gain, _SHIFT)

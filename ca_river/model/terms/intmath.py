@@ -110,12 +110,44 @@ def sdiv(a, b):
 
 
 @ti.func
+def ti_rdiv(a, b):
+    """Division rounding to the nearest integer, halves away from zero (b > 0): mirrored inputs give
+    mirrored results, and a velocity divided every step loses nothing on average (rounded towards
+    zero it lost up to one unit a step: a drag of dx / (4096 dt^2), fourfold at half the step)."""
+    q = (a + b // 2) // b
+    if a < 0:
+        q = -((-a + b // 2) // b)
+    return q
+
+
+def rdiv(a, b):
+    """:func:`ti_rdiv` on arrays (b > 0)."""
+    return np.where(a < 0, -((-a + b // 2) // b), (a + b // 2) // b)
+
+
+@ti.func
+def ti_isqrt_near(x):
+    """The integer nearest to the square root of a non-negative i64 (:func:`ti_isqrt` rounds down)."""
+    r = ti_isqrt(x)
+    if x - r * r > r:
+        r += 1
+    return r
+
+
+def isqrt_near(x: np.ndarray) -> np.ndarray:
+    """:func:`ti_isqrt_near` of an ``np.int64`` array."""
+    x = np.maximum(np.asarray(x, dtype=np.int64), 0)
+    r = isqrt(x)
+    return r + (x - r * r > r)
+
+
+@ti.func
 def ti_dilute(v, m_old, m_new):
     """The velocity of a layer of ``m_old`` quanta once resting grains join it (``m_new`` in all):
     momentum is shared, v m_old / m_new."""
-    return ti.cast(ti_sdiv(ti.i64(v) * m_old, ti.i64(m_new)), ti.i32)
+    return ti.cast(ti_rdiv(ti.i64(v) * m_old, ti.i64(m_new)), ti.i32)
 
 
 def dilute(v, m_old, m_new):
     """:func:`ti_dilute` on arrays (``m_new`` > 0 where it matters; elsewhere pass 1)."""
-    return sdiv(v * m_old, m_new)
+    return rdiv(v * m_old, m_new)

@@ -25,7 +25,7 @@ import numpy as np
 import taichi as ti
 
 from ca_river.model.params import INV_DIST, UNIT8, VEL_ONE
-from ca_river.model.terms.intmath import isqrt, sdiv, ti_isqrt, ti_sdiv
+from ca_river.model.terms.intmath import isqrt, rdiv, ti_isqrt, ti_rdiv
 
 #: f = 1 in the 16-bit fixed point of ``heading_keep_q16`` (the share 1 - f of the old heading kept).
 _ONE = 1 << 16
@@ -72,8 +72,8 @@ def ti_heading(p: ti.template(), frac, speed, vx, vy):
     if norm > 0:
         if ti.static(p.on("heading_keep_q16")):
             dir_x, dir_y, norm = ti_kept_direction(p, dir_x, dir_y, norm, vx, vy)
-        vx_out = ti.cast(ti_sdiv(dir_x * speed, norm), ti.i32)
-        vy_out = ti.cast(ti_sdiv(dir_y * speed, norm), ti.i32)
+        vx_out = ti.cast(ti_rdiv(dir_x * speed, norm), ti.i32)
+        vy_out = ti.cast(ti_rdiv(dir_y * speed, norm), ti.i32)
     return vx_out, vy_out
 
 
@@ -85,8 +85,8 @@ def ti_kept_direction(p: ti.template(), dir_x, dir_y, norm, vx, vy):
     old = ti_isqrt(vx * vx + vy * vy)
     out_x, out_y, out_n = dir_x, dir_y, norm
     if old > 0:
-        hx = ti_sdiv(vx * VEL_ONE, old) * keep + ti_sdiv(dir_x * VEL_ONE, norm) * (_ONE - keep)
-        hy = ti_sdiv(vy * VEL_ONE, old) * keep + ti_sdiv(dir_y * VEL_ONE, norm) * (_ONE - keep)
+        hx = ti_rdiv(vx * VEL_ONE, old) * keep + ti_rdiv(dir_x * VEL_ONE, norm) * (_ONE - keep)
+        hy = ti_rdiv(vy * VEL_ONE, old) * keep + ti_rdiv(dir_y * VEL_ONE, norm) * (_ONE - keep)
         hn = ti_isqrt(hx * hx + hy * hy)
         if hn > 0:
             out_x, out_y, out_n = hx, hy, hn
@@ -105,8 +105,8 @@ def heading(p, fracs, speed, go, vx, vy):
     norm_safe = np.where(turn, norm, 1)
     if p.heading_keep_q16 > 0:
         dir_x, dir_y, norm_safe = kept_direction(p, dir_x, dir_y, norm_safe, vx, vy)
-    return (np.where(turn, sdiv(dir_x * speed, norm_safe), 0),
-            np.where(turn, sdiv(dir_y * speed, norm_safe), 0))
+    return (np.where(turn, rdiv(dir_x * speed, norm_safe), 0),
+            np.where(turn, rdiv(dir_y * speed, norm_safe), 0))
 
 
 def kept_direction(p, dir_x, dir_y, norm_safe, vx, vy):
@@ -114,8 +114,8 @@ def kept_direction(p, dir_x, dir_y, norm_safe, vx, vy):
     keep = p.heading_keep_q16
     old = isqrt(vx * vx + vy * vy)
     old_safe = np.where(old > 0, old, 1)
-    hx = sdiv(vx * VEL_ONE, old_safe) * keep + sdiv(dir_x * VEL_ONE, norm_safe) * (_ONE - keep)
-    hy = sdiv(vy * VEL_ONE, old_safe) * keep + sdiv(dir_y * VEL_ONE, norm_safe) * (_ONE - keep)
+    hx = rdiv(vx * VEL_ONE, old_safe) * keep + rdiv(dir_x * VEL_ONE, norm_safe) * (_ONE - keep)
+    hy = rdiv(vy * VEL_ONE, old_safe) * keep + rdiv(dir_y * VEL_ONE, norm_safe) * (_ONE - keep)
     hn = isqrt(hx * hx + hy * hy)
     use = (old > 0) & (hn > 0)
     return np.where(use, hx, dir_x), np.where(use, hy, dir_y), np.where(use, hn, norm_safe)
