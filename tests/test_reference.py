@@ -29,9 +29,6 @@ SCENES = {
     "bcii_mirrored": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "run.mirror=true"],
     # a step shorter than rules.heading_time_s: the heading keeps part of itself (terms/transport.py)
     "bcii_courant_quarter": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "numerics.courant=0.25"],
-    # research (session 7): the shares move every second step, two steps' worth
-    "bcii_transport_every": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "numerics.courant=0.25",
-                             "numerics.transport_every=2"],
     "bci_floor_rounding": BASE + ["boundary.kind=bci", "boundary.radius_cm=1", "rules.random=false"],
     "box_bare": BASE + ["boundary.kind=box", "rules.directional=false", "rules.thin_friction=false",
                         "rules.rest_static=false"],
@@ -59,7 +56,7 @@ SCENES = {
 GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_friction_saltation",
                                                               "hele_shaw_two_sizes_saltation", "bci_two_sizes_sorted")]
 #: The scenes stepped from random states too.
-RANDOM_STATE_SCENES = ["bcii_model", "bcii_courant_quarter", "bcii_transport_every", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
+RANDOM_STATE_SCENES = ["bcii_model", "bcii_courant_quarter", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
                        "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes_saltation",
                        "bci_two_sizes_sorted", "hele_shaw_deposition_confined",
                        "bcii_deposition_confined"]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ca_river.model.params import VEL_ONE
+from ca_river.model.params import SLOPE_ONE, VEL_ONE
 from ca_river.experiments.stability import max_static_slope
 from conftest import SMALL, build, steps_for
 
@@ -189,3 +189,51 @@ def test_a_failure_front_climbs_as_far_in_the_same_time_at_either_courant_number
         assert lowered.any()
         reach.append(eng.p.nx - 3 - np.nonzero(lowered)[0].min())
     assert reach[0] >= 4 and abs(reach[1] - reach[0]) <= 1, reach
+
+
+def _sheet_on_plane(courant, slope_deg, sets=()):
+    """An engine on a closed 4 cm table of static ground falling at ``slope_deg`` along +i,
+    covered by a 400-quanta sheet launched down the fall line at 0.3 vmax."""
+    eng = build(["boundary.kind=box", "lattice.size_cm=4", "source.flux_cm3_s=0", "rules.quenched_noise_deg=0",
+                 f"numerics.courant={courant}", *sets])
+    p = eng.p
+    qpc = round(p.dx_cm / p.q_cm)
+    rise = np.rint((p.nx - 1 - np.arange(p.nx)) * np.tan(np.radians(slope_deg)) * qpc).astype(np.int32) + 4 * qpc
+    static = np.repeat(rise[:, None], p.ny, axis=1)
+    full = np.ones_like(static)
+    eng.load_state({"static": static, "mobile": 400 * full, "vel_x": round(0.3 * p.vmax) * full,
+                    "vel_y": 0 * full})
+    return eng
+
+
+def test_a_sheet_on_a_plane_accelerates_alike_at_either_courant_number():
+    # every velocity division rounded towards zero took up to one unit (dx / 4096 per step) a
+    # step, a drag of dx / (4096 dt^2): at courant 0.25 the sheet gained 14-19 cm/s^2 against
+    # 26 at 0.5 (docs/model.md, session 7); rounded to the nearest unit, about 30 at both
+    gains = []
+    for courant in (0.5, 0.25):
+        eng = _sheet_on_plane(courant, 35.0, ["rules.erosion_per_s=0"])
+        c = eng.p.nx // 2
+        speeds = []
+        for t in (0.01, 0.05):
+            eng.advance(steps_for(eng, t) - eng.step_count)
+            st = eng.state()
+            m = st["mobile"][c - 5:c + 5, c - 5:c + 5].astype(float)
+            speeds.append((st["vel_x"][c - 5:c + 5, c - 5:c + 5] * m).sum() / m.sum() * eng.p.dx_cm / eng.p.dt_s / VEL_ONE)
+        gains.append((speeds[1] - speeds[0]) / 0.04)
+    assert gains[0] > 10.0 and abs(gains[1] - gains[0]) < 0.1 * gains[0], gains
+
+
+def test_erosion_below_one_quantum_a_step_is_not_lost():
+    # a thick fast sheet on a 34 deg bed (Phi1 = 33) lifts about 0.4 quanta a cell a step at
+    # courant 0.25: floored, nothing at all; rounded stochastically, the exact amount on average
+    eng = _sheet_on_plane(0.25, 34.0)
+    p = eng.p
+    before = eng.state()
+    eng.advance(1)
+    lifted = int((before["static"] - eng.state()["static"]).clip(min=0)[2:-2, 2:-2].sum())
+    bed = int((before["static"][:-1] - before["static"][1:]).max()) * SLOPE_ONE   # the steepest drop, slope units
+    excess = 400 * (bed - p.stop_slope) // p.stop_slope
+    assert excess * p.erosion_q16 // 65536 == 0, "the case where a floor lifts nothing"
+    expected = excess * p.erosion_q16 / 65536 * (p.nx - 4) * (p.ny - 4)
+    assert abs(lifted - expected) < 0.15 * expected, (lifted, expected)

@@ -53,7 +53,7 @@ from ca_river.model.terms.friction import ti_bounded, ti_brake, ti_brake_with
 from ca_river.model.terms.gather import ti_gather
 from ca_river.model.terms.gravity import ti_gained_speed
 from ca_river.model.terms.intmath import ti_dilute, ti_isqrt
-from ca_river.model.terms.rounding import ti_fractions, ti_shares, ti_transport_steps
+from ca_river.model.terms.rounding import ti_fractions, ti_shares
 from ca_river.model.terms.settling import ti_deposit, ti_is_thick, ti_settles, ti_settles_at
 from ca_river.model.terms.source import ti_pour
 from ca_river.model.terms import species
@@ -364,7 +364,7 @@ class EngineCore:
                 if capped:
                     self.step_cap[None] += 1   # the speed cap (the time-step limit) binds here
                 frac = ti_fractions(weight, total)
-                share = ti_shares(self, step, i, j, ti.i64(m) * speed * ti_transport_steps(self.kp, step), frac)
+                share = ti_shares(self, step, i, j, ti.i64(m) * speed, frac)
                 self._send(i, j, share)
                 if ti.static(self.use_species):
                     self._send_coarse(step, i, j, m, share)

@@ -104,7 +104,6 @@ class Params:
     deposition_side_quanta: int = 0   # terms/deposition.py: the sideways tolerance (quanta)
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
-    transport_every: int = 1          # research: shares move every this many steps, that many steps' worth (compiled)
     serial_max_cells: int = 0         # lattices up to this many cells step serially, several steps per launch (CPU)
     # grains.two_sizes (issue 18): two grain classes; off, none of these is read
     two_sizes: bool = False
@@ -227,7 +226,7 @@ def make_params(scene: dict) -> Params:
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
         saltation=salt_on and flight > 0, quenched_noise=rules["quenched_noise_deg"] > 0,
-        skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"], transport_every=num["transport_every"],
+        skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
     )
     if scene["grains"]["two_sizes"]:

@@ -261,7 +261,7 @@ class ReferenceStepper:
         speed, capped = friction.bounded(p, speed, surface, rest)
         self.total_cap += int((go & capped).sum())
         fracs = rounding.fractions(weights, np.where(go, total, 1))
-        shares = rounding.shares(p, self.key, step_index, self.cells, m2 * speed * rounding.transport_steps(p, step_index), fracs, go)
+        shares = rounding.shares(p, self.key, step_index, self.cells, m2 * speed, fracs, go)
         step_out = 0
         if self.counts_outflow:
             lost = sum(np.where(self.masks.nb(self.masks.outside, di, dj), s, 0) for (di, dj), s in zip(NEIGH8, shares))

@@ -121,7 +121,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "ladder_window_s": Key(5.0, float, "s", "hele_shaw: window over which the share of samples in which the foot does not advance is taken (the x_ci criterion)", 0.0, 1e6, lo_open=True),
     },
     "numerics": {
-        "transport_every": Key(1, int, "-", "research (session 7): the layer's shares move only every this many steps, that many steps' worth at once (the other rules act every step), so the transport's donor-cell diffusion is that of courant * transport_every; courant * transport_every at most 1", 1, 8),
         "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
         "skip_frozen": Key(True, bool, "-", "skip 16x16 blocks where nothing moved (the result is the same bit for bit)"),
         "serial_max_cells": Key(4096, int, "cells", "on the CPU, lattices of at most this many cells, and with skip_frozen larger ones while their awake blocks hold at most this many cells, run 64 steps per launch in serial loops (on 2 cores 10x faster at 16^2, 1.4x at 64^2: ca-river bench; the same bits either way); 0: never", 0, 2**31 - 1),
@@ -291,10 +290,6 @@ def _check_consistency(scene: dict) -> None:
             f"material.stop_angle_deg = {mat['stop_angle_deg']:g} is above material.rest_angle_deg = "
             f"{mat['rest_angle_deg']:g}: the stop angle Phi1 must not exceed the rest angle Phi0.")
     _check_grains(scene)
-    num = scene["numerics"]
-    if num["courant"] * num["transport_every"] > 1.0:
-        raise SceneError(f"numerics.courant * numerics.transport_every = {num['courant'] * num['transport_every']:g}: "
-                         "the shares moved at once would exceed the layer; keep the product at most 1.")
     cells_side, across = lattice_shape(scene)
     if cells_side < 8:
         raise SceneError(f"lattice.size_cm / lattice.dx_cm gives {cells_side} cells a side; at least 8 are needed.")

@@ -74,25 +74,6 @@ def ti_shares(eng: ti.template(), step, i, j, mm, frac):
     return share
 
 
-@ti.func
-def ti_transport_steps(p: ti.template(), step):
-    """How many steps' worth of motion the shares of step ``step`` carry (numerics.transport_every,
-    research: N in the last step of every N, 0 in the others; 1 without it)."""
-    n = 1
-    if ti.static(p.transport_every > 1):
-        n = 0
-        if (step + 1) % p.transport_every == 0:
-            n = p.transport_every
-    return n
-
-
-def transport_steps(p, step: int) -> int:
-    """:func:`ti_transport_steps`."""
-    if p.transport_every <= 1:
-        return 1
-    return p.transport_every if (step + 1) % p.transport_every == 0 else 0
-
-
 def fractions(weights, total_safe):
     """:func:`ti_fractions` for every cell."""
     recip = (1 << 48) // total_safe
