@@ -234,7 +234,7 @@ class ReferenceStepper:
             dep = np.where(limited, deposition.pond_rate(p, m, surface, dep), dep)
         h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
         if p.erosion_q16 > 0:
-            u = erosion.erosion_draw(self.key, step_index, self.cells)
+            u = erosion.erosion_draw(p, self.key, step_index, self.cells)
             ero = np.where(layer, erosion.lifted(p, h, m, steepest, room, slow, thick, u), 0)
             lifts = ero > 0
             h2, m2 = np.where(lifts, h - ero, h2), np.where(lifts, m + ero, m2)

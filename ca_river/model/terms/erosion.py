@@ -14,7 +14,8 @@ Cates, Ravi Prakash, Edwards 1994). The lifted grains join at rest. Compiled onl
 
 The first term is rounded stochastically, floor(E dt excess + u) with u uniform in [0, 1)
 drawn per cell and step from the counter hash of (``run.seed``, step, cell) with its own
-salt (reflected with ``run.mirror``), so it is unbiased: floored, a layer lifted nothing
+salt (reflected with ``run.mirror``), so it is unbiased (without ``rules.random``, u = 1/2:
+the nearest quantum, deterministic and mirror-symmetric): floored, a layer lifted nothing
 while E dt m (b - tan Phi1) / tan Phi1 < 1, a threshold that doubled when the step halved
 (docs/model.md, "The river against the Courant number (session 7)").
 """
@@ -31,16 +32,22 @@ SALT_ERODE = 0x6E0D1A5B
 
 @ti.func
 def ti_erosion_draw(eng: ti.template(), step, i, j):
-    """u of this cell and step in 1/65536 (the cell reflected as the shares' with ``run.mirror``)."""
-    cell_i = i
-    if eng.mirrored[None] != 0:          # read at run time: a run and its mirror share one compiled core
-        cell_i = eng.kp.nx - 1 - i
-    x = ti_hash32(ti.cast(eng.hash_key[None], ti.u32) ^ ti.u32(SALT_ERODE), step, cell_i * eng.kp.ny + j)
-    return ti.cast(x >> ti.u32(16), ti.i64)
+    """u of this cell and step in 1/65536 (the cell reflected as the shares' with ``run.mirror``;
+    one half without ``rules.random``)."""
+    u = ti.i64(1 << 15)
+    if ti.static(eng.kp.random):
+        cell_i = i
+        if eng.mirrored[None] != 0:      # read at run time: a run and its mirror share one compiled core
+            cell_i = eng.kp.nx - 1 - i
+        x = ti_hash32(ti.cast(eng.hash_key[None], ti.u32) ^ ti.u32(SALT_ERODE), step, cell_i * eng.kp.ny + j)
+        u = ti.cast(x >> ti.u32(16), ti.i64)
+    return u
 
 
-def erosion_draw(key: int, step: int, cells: np.ndarray) -> np.ndarray:
+def erosion_draw(p, key: int, step: int, cells: np.ndarray) -> np.ndarray:
     """:func:`ti_erosion_draw` for every cell (``cells``: the reference's hash indices)."""
+    if not p.random:
+        return np.full(cells.shape, 1 << 15, dtype=np.int64)
     return (hash32(key ^ SALT_ERODE, step, cells) >> np.uint32(16)).astype(np.int64)
 
 
