@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ca_river.model.params import VEL_ONE
+from ca_river.model.params import SLOPE_ONE, VEL_ONE
 from ca_river.experiments.stability import max_static_slope
 from conftest import SMALL, build, steps_for
 
@@ -108,7 +108,8 @@ def test_scene_compiles_only_what_it_enables():
                                       ["boundary.kind=box"],
                                       ["boundary.kind=hele_shaw", "lattice.size_cm=12", "boundary.gap_cm=0.4",
                                        "boundary.wall_friction=0.3", "observe.river=false"],
-                                      ["rules.preset=no_hysteresis"]])
+                                      ["rules.preset=no_hysteresis"],
+                                      ["numerics.courant=0.25"]])   # failing cells wait for their tick
 def test_skipping_frozen_blocks_changes_no_bit(boundary):
     # a pile on a table wider than it, so that many blocks sleep; pour, then let it settle
     sets = ["lattice.size_cm=6", "source.flux_cm3_s=1.0", "source.pour_s=5"] + boundary
@@ -162,3 +163,79 @@ def test_few_awake_blocks_step_serially_with_the_same_bits():
     for key in a:
         assert np.array_equal(a[key], b[key]), key
 
+
+def _notched_plane(courant):
+    """An engine on a closed 3 cm table of static ground falling at 36 deg along +i (just below
+    Phi0), with a notch three cells deep cut at its foot, and that state."""
+    eng = build(["boundary.kind=box", "lattice.size_cm=3", "source.flux_cm3_s=0", "rules.quenched_noise_deg=0",
+                 f"numerics.courant={courant}"])
+    p = eng.p
+    qpc = round(p.dx_cm / p.q_cm)
+    rise = np.rint((p.nx - 1 - np.arange(p.nx)) * np.tan(np.radians(36.0)) * qpc).astype(np.int32) + 4 * qpc
+    static = np.repeat(rise[:, None], p.ny, axis=1)
+    static[p.nx - 3:] -= 3 * qpc
+    zeros = np.zeros_like(static)
+    eng.load_state({"static": static, "mobile": zeros, "vel_x": zeros, "vel_y": zeros})
+    return eng, static
+
+
+def test_a_failure_front_climbs_as_far_in_the_same_time_at_either_courant_number():
+    # failure in every step made the front climb one step's reach per step: at courant 0.25
+    # 1.2 cm in 9 ms against 0.8 cm at 0.5 (docs/model.md, session 7); rules.failure_time_s
+    # makes it a rate per second
+    reach = []
+    for courant in (0.5, 0.25):
+        eng, before = _notched_plane(courant)
+        eng.advance(steps_for(eng, 0.009))
+        lowered = (eng.state()["static"] < before)[: eng.p.nx - 3, eng.p.ny // 2]
+        assert lowered.any()
+        reach.append(eng.p.nx - 3 - np.nonzero(lowered)[0].min())
+    assert reach[0] >= 4 and abs(reach[1] - reach[0]) <= 1, reach
+
+
+def _sheet_on_plane(courant, slope_deg, sets=()):
+    """An engine on a closed 4 cm table of static ground falling at ``slope_deg`` along +i,
+    covered by a 400-quanta sheet launched down the fall line at 0.3 vmax."""
+    eng = build(["boundary.kind=box", "lattice.size_cm=4", "source.flux_cm3_s=0", "rules.quenched_noise_deg=0",
+                 f"numerics.courant={courant}", *sets])
+    p = eng.p
+    qpc = round(p.dx_cm / p.q_cm)
+    rise = np.rint((p.nx - 1 - np.arange(p.nx)) * np.tan(np.radians(slope_deg)) * qpc).astype(np.int32) + 4 * qpc
+    static = np.repeat(rise[:, None], p.ny, axis=1)
+    full = np.ones_like(static)
+    eng.load_state({"static": static, "mobile": 400 * full, "vel_x": round(0.3 * p.vmax) * full,
+                    "vel_y": 0 * full})
+    return eng
+
+
+def test_a_sheet_on_a_plane_accelerates_alike_at_either_courant_number():
+    # every velocity division rounded towards zero took up to one unit (dx / 4096 per step) a
+    # step, a drag of dx / (4096 dt^2): at courant 0.25 the sheet gained 14-19 cm/s^2 against
+    # 26 at 0.5 (docs/model.md, session 7); rounded to the nearest unit, about 30 at both
+    gains = []
+    for courant in (0.5, 0.25):
+        eng = _sheet_on_plane(courant, 35.0, ["rules.erosion_per_s=0"])
+        c = eng.p.nx // 2
+        speeds = []
+        for t in (0.01, 0.05):
+            eng.advance(steps_for(eng, t) - eng.step_count)
+            st = eng.state()
+            m = st["mobile"][c - 5:c + 5, c - 5:c + 5].astype(float)
+            speeds.append((st["vel_x"][c - 5:c + 5, c - 5:c + 5] * m).sum() / m.sum() * eng.p.dx_cm / eng.p.dt_s / VEL_ONE)
+        gains.append((speeds[1] - speeds[0]) / 0.04)
+    assert gains[0] > 10.0 and abs(gains[1] - gains[0]) < 0.1 * gains[0], gains
+
+
+def test_erosion_below_one_quantum_a_step_is_not_lost():
+    # a thick fast sheet on a 34 deg bed (Phi1 = 33) lifts about 0.4 quanta a cell a step at
+    # courant 0.25: floored, nothing at all; rounded stochastically, the exact amount on average
+    eng = _sheet_on_plane(0.25, 34.0)
+    p = eng.p
+    before = eng.state()
+    eng.advance(1)
+    lifted = int((before["static"] - eng.state()["static"]).clip(min=0)[2:-2, 2:-2].sum())
+    bed = int((before["static"][:-1] - before["static"][1:]).max()) * SLOPE_ONE   # the steepest drop, slope units
+    excess = 400 * (bed - p.stop_slope) // p.stop_slope
+    assert excess * p.erosion_q16 // 65536 == 0, "the case where a floor lifts nothing"
+    expected = excess * p.erosion_q16 / 65536 * (p.nx - 4) * (p.ny - 4)
+    assert abs(lifted - expected) < 0.15 * expected, (lifted, expected)

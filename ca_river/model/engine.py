@@ -47,8 +47,8 @@ from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
 from ca_river.model.terms.blocks import ti_block_cell, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
 from ca_river.model.terms.deposition import ti_confined, ti_pond_rate
-from ca_river.model.terms.erosion import ti_lifted
-from ca_river.model.terms.failure import ti_fails, ti_released
+from ca_river.model.terms.erosion import ti_erosion_draw, ti_lifted
+from ca_river.model.terms.failure import ti_failure_tick, ti_fails, ti_released
 from ca_river.model.terms.friction import ti_bounded, ti_brake, ti_brake_with
 from ca_river.model.terms.gather import ti_gather
 from ca_river.model.terms.gravity import ti_gained_speed
@@ -324,11 +324,14 @@ class EngineCore:
             rest = self._rest(i, j)
             steepest, surface, capacity, release, room = ti_survey(self, i, j, rest)
             if ti_fails(steepest, rest):
-                x = ti.cast(ti_released(release, hc), ti.i32)
-                h_new = hc - x
-                m_new = mc + x
-                if mc > 0:  # released grains start at rest
-                    self._join_at_rest(i, j, mc, m_new)
+                if ti_failure_tick(self.kp, step):
+                    x = ti.cast(ti_released(release, hc), ti.i32)
+                    h_new = hc - x
+                    m_new = mc + x
+                    if mc > 0:  # released grains start at rest
+                        self._join_at_rest(i, j, mc, m_new)
+                elif ti.static(self.use_skip):
+                    ti_wake_around(self, i, j)   # it fails at its next tick: keep its block awake
             elif mc > 0:
                 slow = self._is_slow(i, j)
                 thick = ti_is_thick(self.kp, mc)
@@ -345,7 +348,8 @@ class EngineCore:
                     h_new = hc + dep
                     m_new = mc - dep
                 if ti.static(self.kp.on("erosion_q16")):
-                    ero = ti.cast(ti_lifted(self.kp, hc, mc, steepest, room, slow, thick), ti.i32)
+                    ero = ti.cast(ti_lifted(self.kp, hc, mc, steepest, room, slow, thick,
+                                               ti_erosion_draw(self, step, i, j)), ti.i32)
                     if ero > 0:
                         h_new = hc - ero
                         m_new = mc + ero
@@ -382,7 +386,7 @@ class EngineCore:
                 self._send(i, j, share)
                 if ti.static(self.use_species):
                     self._send_coarse(step, i, j, m, share)
-                vx_out, vy_out = ti_heading(frac, speed)
+                vx_out, vy_out = ti_heading(self.kp, frac, speed, vx, vy)
             if ti.static(self.use_flight):
                 self.flight2[i, j] = ti.max(self.flight[i, j] - 1, 0)
         self.vel2_x[i, j] = vx_out

@@ -38,13 +38,13 @@ class Term:
 
 TERMS: tuple[Term, ...] = (
     Term("survey", 1),
-    Term("failure", 1, ("material.rest_angle_deg", "rules.relax_deg", "rules.quenched_noise_deg")),
+    Term("failure", 1, ("material.rest_angle_deg", "rules.relax_deg", "rules.quenched_noise_deg", "rules.failure_time_s")),
     Term("settling", 1, ("material.stop_angle_deg", "material.stop_speed_cm_s", "rules.rest_static",
                          "rules.thin_layer", "material.h_stop_cm", "rules.thick_cm")),
     Term("deposition", 1, ("rules.deposition_per_s", "rules.deposition_deficit", "rules.deposition_confined",
                            "rules.deposition_side_cm", "rules.thick_cm")),
     Term("erosion", 1, ("rules.erosion_per_s", "rules.thick_cm")),
-    Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent")),
+    Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent", "rules.heading_time_s")),
     Term("gravity", 2, ("rules.vector_gravity",)),
     Term("friction", 2, ("rules.thin_friction", "material.h_stop_cm", "boundary.wall_friction",
                          "material.runout_cm")),
