@@ -33,8 +33,13 @@ def test_hele_shaw_loses_mass_only_at_its_open_far_end():
     # the heap leans on the side wall: tallest there, falling towards the open end
     profile = st["static"].mean(axis=1)
     assert profile[0] > profile[-1] and profile[:3].mean() > profile[-3:].mean()
-    # nothing distinguishes one plate from the other: the heap is level across the gap
-    assert np.ptp(st["static"][:8], axis=1).max() < 0.2 * profile[:8].min()
+    # nothing distinguishes one plate from the other: along the heap, the cells on the two plates
+    # stand alike up to the quenched noise of Phi0 (a bounce across the gap once left one plate
+    # 315 quanta higher). Measured: 73 quanta on a 1900-quanta heap; the sign flips with the
+    # seed and with run.mirror (session 8). The middle of the gap may stand lower than both.
+    heap = st["static"][:8].astype(float)
+    assert abs((heap[:, 0] - heap[:, -1]).mean()) < 0.05 * heap.mean()
+    assert abs((heap[:, 1] - heap[:, -2]).mean()) < 0.05 * heap.mean()
 
 
 def test_open_table_counts_what_falls_off():

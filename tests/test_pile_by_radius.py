@@ -140,14 +140,14 @@ def test_csv_and_flux_figure_carry_each_runs_radii(tmp_path):
 
 
 def test_the_run_command_names_every_key_the_pile_changed():
-    """A rule switched on, the flux and the table are in the command; a key left at the river
+    """A rule switched off, the flux and the table are in the command; a key left at the river
     scene's value is not (the seed always is)."""
     from ca_river.model.scene import load_scene
 
-    scene = load_scene("river", ["source.flux_cm3_s=0.25", "lattice.size_cm=22", "rules.impact_zone=true",
+    scene = load_scene("river", ["source.flux_cm3_s=0.25", "lattice.size_cm=22", "rules.impact_zone=false",
                                  "run.duration_s=333.3333333333333"])[0]
     cmd = by_radius.run_command(scene)
     for part in ("--set run.seed=3", "--set source.flux_cm3_s=0.25", "--set lattice.size_cm=22",
-                 "--set rules.impact_zone=true", "--set run.duration_s=333.3333333333333"):
+                 "--set rules.impact_zone=false", "--set run.duration_s=333.3333333333333"):
         assert part in cmd
     assert "material." not in cmd and cmd.count("--set") == 5

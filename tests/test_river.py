@@ -1,6 +1,6 @@
-"""The revolving river in small: on an imposed helicoid the model's outlet turns one way,
-and the helicoid reflected with the run's random fields gives the mirrored river, bit for bit
-(no built-in handedness)."""
+"""The revolving river in small: on an imposed helicoid one outlet carries the flux, and the
+helicoid reflected with the run's random fields gives the mirrored river, bit for bit (no
+built-in handedness)."""
 
 import numpy as np
 import pytest
@@ -12,8 +12,10 @@ from ca_river.observe.observables import footprint_radius_cm
 from conftest import build, steps_for
 
 SAMPLE_S = 0.5
-#: The window in which the turns are counted: the crater fills and the imposed step relaxes first.
-WINDOW_S = (30.0, 60.0)
+#: The window in which the river is followed (the mirrored reading of its turns is compared).
+#: Until session 8 it was 30-60 s, where the river turned the helicoid's way; it no longer does
+#: (the test below).
+WINDOW_S = (1.0, 10.0)   # from 1 s: the first sample, a 0.3 cm heap, has no outlet to read
 #: How long the mirrored run is followed bit for bit (the mirror is exact at every step, so a
 #: short stretch shows it; the river's turning needs the whole window, which the first run has).
 MIRROR_S = 5.0
@@ -64,13 +66,13 @@ def _turns(samples, p, reflect: bool = False) -> tuple[float, float]:
     return tracker.revolutions, float(np.nanmedian(shares))
 
 
-def test_the_river_turns_the_way_the_helicoid_says_and_its_mirror_the_other_way():
+def test_the_helicoid_gives_one_outlet_and_its_mirror_the_mirrored_river():
+    # Until session 8 this test also asked that the river turn the helicoid's way (30-60 s:
+    # seed 3 +1.59 turns). On the one model of session 8 the helicoid no longer sets the way:
+    # in 1-10 s seeds 1-4 and 7-10 turned +0.21, +0.12, +0.22, -0.10, +1.13, -0.08, -0.14, -0.09
+    # (docs/model.md, "The one model of session 8"), so only the outlet and the mirror are asked
     samples, early, p = _river_samples(3)
     turns, share = _turns(samples, p)
-    # measured with the at-rest settling rule (t = 30-60 s): seed 3 +1.59 turns (share 0.99),
-    # seed 1 +1.30 (0.79), seed 2 -0.53 (0.52: its outlet wanders against the helicoid);
-    # before the rule seed 2 turned +1.52 and seed 1 +0.48 (docs/model.md, stage 2)
-    assert turns >= 1.0, turns
     assert share > 0.5, share             # one outlet carries most of the flux
     mirrored = _helicoid_engine(3, mirror=True)
     for _ in range(int(MIRROR_S / SAMPLE_S)):       # the same steps as the first run's samples

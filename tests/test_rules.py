@@ -92,7 +92,7 @@ def test_seeded_runs_repeat_bit_for_bit_and_seeds_differ():
 
 def test_scene_compiles_only_what_it_enables():
     full = build(SMALL)
-    assert hasattr(full, "flight") and hasattr(full, "rest_slope") and not hasattr(full, "stirred")
+    assert hasattr(full, "stirred") and hasattr(full, "rest_slope") and not hasattr(full, "flight")
     bare = build(SMALL + ["rules.saltation=false", "rules.quenched_noise_deg=0"])
     assert not hasattr(bare, "flight") and not hasattr(bare, "rest_slope") and not hasattr(bare, "stirred")
     assert not hasattr(bare, "wall")
@@ -100,8 +100,8 @@ def test_scene_compiles_only_what_it_enables():
     cell = build(SMALL + ["boundary.kind=hele_shaw", "observe.river=false"])
     assert not hasattr(cell, "wall") and not cell.use_wall_friction and cell.counts_outflow
     assert build(SMALL + ["boundary.kind=hele_shaw", "boundary.wall_friction=0.2"]).use_wall_friction
-    zone = build(SMALL + ["rules.impact_zone=true"])   # the stirred jet cells instead of the flight counter
-    assert hasattr(zone, "stirred") and not hasattr(zone, "flight")
+    counter = build(SMALL + ["rules.impact_zone=false"])   # the flight counter instead of the stirred jet cells
+    assert hasattr(counter, "flight") and not hasattr(counter, "stirred")
 
 
 @pytest.mark.parametrize("boundary", [["boundary.kind=bcii"], ["boundary.kind=bci", "boundary.radius_cm=2"],
