@@ -258,7 +258,11 @@ def _dispatch(args) -> int:
     if workers is not None and workers < 1:
         raise SceneError(f"--workers must be at least 1, not {workers}.")
     if args.command == "experiment":
-        return EXPERIMENTS[args.name](args)
+        status = EXPERIMENTS[args.name](args)
+        if status == 0:   # what the folder holds was measured on this code's rules
+            from ca_river.model.generation import write_record
+            write_record(_experiment_out(args))
+        return status
     return COMMANDS[args.command](args)
 
 

@@ -16,6 +16,7 @@ import pytest
 from ca_river.errors import SceneError
 from ca_river.experiments import hele_shaw_experiment, kinematics, phase_diagram
 from ca_river.model.scene import dumps_scene, load_scene
+from ca_river.model import generation
 from ca_river.report import plan as report_plan
 from ca_river.report.build import build_report
 from ca_river.report.targets import TARGETS, TOLERANCES, Check, verdict
@@ -85,12 +86,15 @@ def _hele_shaw(folder: Path, x_ci_at_quarter: float) -> None:
     write_csv(folder / "hele_shaw.csv", hele_shaw_experiment.COLUMNS, rows)
 
 
-def _experiments(root: Path, x_ci_at_quarter: float = 6.0) -> Path:
+def _experiments(root: Path, x_ci_at_quarter: float = 6.0, recorded: bool = True) -> Path:
+    """Planted experiment folders of the fast plan (``recorded``: as written on this code's rules)."""
     for name, make in (("kinematics", _kinematics), ("phase_diagram", _phase_diagram)):
         (root / name).mkdir(parents=True)
         make(root / name)
     (root / "hele_shaw").mkdir()
     _hele_shaw(root / "hele_shaw", x_ci_at_quarter)
+    for name in ("kinematics", "phase_diagram", "hele_shaw") if recorded else ():
+        generation.write_record(root / name)
     return root
 
 
@@ -175,6 +179,16 @@ def test_verdicts_follow_the_measured_numbers(tmp_path):
 
     assert h2(7.0, tmp_path / "a") == "met"
     assert h2(4.9, tmp_path / "b") == "missed"
+
+
+def test_rows_from_an_older_generation_of_the_rules_say_so(tmp_path):
+    """A folder without model_generation.json was measured on generation 7 or older: the rows
+    it feeds, and the header, say so; the verdict itself is still the measured one."""
+    _, md_path = build_report(tmp_path / "out", fast=True, reuse=_experiments(tmp_path / "exp", 7.0, recorded=False))
+    text = md_path.read_text()
+    assert "measured on an older generation, and marked so in their rows: kinematics, phase-diagram, hele-shaw" in text
+    h2 = next(line for line in text.splitlines() if line.startswith("| H2 |"))
+    assert "met (measured on an older model: hele-shaw on generation 7 or older (no record))" in h2
 
 
 def test_strata_and_two_size_roughness_come_from_the_segregation_table(tmp_path):

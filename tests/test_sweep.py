@@ -68,6 +68,21 @@ def test_resume_refuses_a_sweep_file_that_changed(swept, tmp_path):
     assert (swept / "out" / "results.csv").read_text() == before      # nothing already written is touched
 
 
+def test_resume_refuses_a_run_of_another_generation_of_the_rules(swept, tmp_path):
+    import json
+    import shutil
+    out = tmp_path / "old"
+    shutil.copytree(swept / "out", out)
+    summary = out / "runs" / "0002" / "summary.json"
+    ran = json.loads(summary.read_text())
+    ran.pop("model_generation")           # as a run of generation 7 or older wrote it
+    summary.write_text(json.dumps(ran))
+    before = (out / "results.csv").read_text()
+    res = run_cli("sweep", str(swept / "s.toml"), "--out", str(out), "--resume", "--quiet")
+    assert res.returncode == 2 and "generation 7 or older" in res.stderr and "0002" in res.stderr, res.stderr
+    assert (out / "results.csv").read_text() == before
+
+
 def test_dask_executor_gives_the_same_numbers(swept, tmp_path):
     pytest.importorskip("dask.distributed")
     res = run_cli("sweep", str(swept / "s.toml"), "--out", str(tmp_path / "dask"), "--executor", "dask",

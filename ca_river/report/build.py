@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ca_river import __version__
 from ca_river.errors import SceneError
+from ca_river.model.generation import GENERATION, HISTORY, describe
 from ca_river.report import figures as figs
 from ca_river.report.evidence import read_outputs
 from ca_river.report.measure import measure, roughness_profiles
@@ -55,8 +56,13 @@ def _header(args_text, fast, sources, scene, wall_s) -> list[tuple[str, str]]:
                           f"Python {platform.python_version()}"),
               ("wall time", f"{wall_s:.0f} s for this report (experiments run: "
                             f"{', '.join(s.plan.name for s in sources if s.ran) or 'none, all reused'})")]
+    older = [s.plan.name for s in sources if s.older]
+    header.append(("model generation", f"{GENERATION}: {HISTORY[GENERATION]}; " +
+                   (f"measured on an older generation, and marked so in their rows: {', '.join(older)}"
+                    if older else "every experiment read was measured on it")))
     for s in sources:
-        header.append((f"experiment {s.plan.name}", f"{s.note}: {s.folder} ({s.plan.timing}); command: {s.command}"))
+        header.append((f"experiment {s.plan.name}", f"{s.note}, {describe(s.generation)}: {s.folder} "
+                                                    f"({s.plan.timing}); command: {s.command}"))
     header.append(("error against run time", "see the figure 'Error against run time' (convergence experiment)"
                    if any(s.plan.name == "convergence" for s in sources) else
                    "not in a fast report (the convergence experiment takes 25 minutes)"))
@@ -103,8 +109,10 @@ def build_report(out: Path, *, fast: bool = False, workers: int | None = None, e
         shown = target.figure if fig is not None and (fig.model or fig.paper) else ""
         used = [name for c in checks for name in (c.source or target.experiment).split()]
         behind = "; ".join(dict.fromkeys(commands[n] for n in used if n in commands))
+        older = "; ".join(dict.fromkeys(f"{s.plan.name} on {s.older}" for s in sources
+                                        if s.plan.name in used and s.older))
         rows.append(Row(target, checks, row_verdict(checks), shown, behind or "none: no experiment measures it",
-                        fast))
+                        fast, older))
     args_text = command or shlex.join(["ca-river", "report", "--out", str(out)] + ["--fast"] * fast +
                                       (["--reuse", str(reuse)] if reuse else []) +
                                       (["--workers", str(workers)] if workers else []) +

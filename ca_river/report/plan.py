@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ca_river.errors import SceneError
+from ca_river.model.generation import GENERATION, describe, read_record
 from ca_river.running.io import write_json
 from ca_river.running.rundir import RunDir
 
@@ -188,6 +189,16 @@ class Source:
     ran: bool
     command: str
     note: str = ""
+
+    @property
+    def generation(self) -> int | None:
+        """The generation of the rules its folder records (None: generation 7 or older)."""
+        return read_record(self.folder)
+
+    @property
+    def older(self) -> str:
+        """``''`` when it was measured on this code's rules, else that generation in words."""
+        return "" if self.generation == GENERATION else describe(self.generation)
 
 
 def obtain(plan: ExperimentPlan, out: Path, *, reuse: Path | None, resume: bool, run_options: tuple) -> Source:

@@ -22,6 +22,12 @@ class Row:
     figure: str          # a key of the figures that exist, or ""
     command: str
     fast: bool
+    older: str = ""      # the experiments behind it that ran on an older generation of the rules, in words
+
+    @property
+    def verdict_text(self) -> str:
+        """The verdict, with the older generation its numbers come from where they do."""
+        return self.verdict + (f" (measured on an older model: {self.older})" if self.older else "")
 
 
 def model_text(check: Check) -> str:
@@ -69,7 +75,7 @@ def html_report(header: list[tuple[str, str]], rows: list[Row], figures: dict[st
         out.append(f"<tr class='target' id='row-{row.target.id}'><td>{row.target.id}</td>"
                    f"<td>{_esc(row.target.observable)}</td><td>{_esc(row.target.paper)}</td>"
                    f"<td>{_esc(row.target.reading or '-')}</td><td>{fast}<ul>{checks}</ul></td>"
-                   f"<td class='verdict {_verdict_class(row.verdict)}'>{fast}{_esc(row.verdict)}</td>"
+                   f"<td class='verdict {_verdict_class(row.verdict)}'>{fast}{_esc(row.verdict_text)}</td>"
                    f"<td>{fig}</td><td><code>{_esc(row.command)}</code></td></tr>")
     out.append("</table><h2>Figures: the model beside the paper's analogue (drawn from its text)</h2>")
     for key in _used(rows, figures):
@@ -106,7 +112,7 @@ def markdown_report(header: list[tuple[str, str]], rows: list[Row], figures: dic
                              for c in row.checks)
         fig = f"[{_md(figures[row.figure].title)}](#{row.figure})" if row.figure else "-"
         out.append(f"| {row.target.id} | {_md(row.target.observable)} | {_md(row.target.paper)} | "
-                   f"{_md(row.target.reading or '-')} | {fast}{checks} | {fast}{row.verdict} | {fig} | "
+                   f"{_md(row.target.reading or '-')} | {fast}{checks} | {fast}{_md(row.verdict_text)} | {fig} | "
                    f"`{_md(row.command)}` |")
     out += ["", "## Figures", ""]
     for key, files in figure_files.items():

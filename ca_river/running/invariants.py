@@ -299,7 +299,7 @@ def speed_cap_causes(scene: dict, p) -> list[str]:
                       f"{len(p.jet_cells)} cells of lattice.dx_cm = {lat['dx_cm']:g} ({area:.3g} cm^2 against "
                       f"source.jet_radius_cm = {src['jet_radius_cm']:g}), a flux density of {density:.3g} cm/s, "
                       f"below about {SLOW_JET_CM_S:g} cm/s (docs/model.md, 'The saltation rule has two states'; "
-                      f"rules.impact_zone = true, the stirred jet cells, has no fast state)")
+                      f"rules.impact_zone = true, the default stirred jet cells, has no fast state)")
     if not causes:
         causes.append(f"no scene key stands out (numerics.courant = {scene['numerics']['courant']:g}, "
                       f"vmax = {p.vmax_cm_s:.3g} cm/s)")

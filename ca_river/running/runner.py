@@ -21,11 +21,13 @@ from ca_river.running.io import atomic_write_text, write_csv, write_json, write_
 from ca_river.observe.segregation import snapshot_fields
 from ca_river.running.observers import Sample, observers_for
 from ca_river.running.rundir import RunDir
+from ca_river.model.generation import GENERATION
 from ca_river.model.params import make_params
 from ca_river.model.scene import dumps_scene
 
 #: Speed-cap hits per step above which a run is flagged: well-behaved runs show at most
-#: about 0.3, runs in the flight counter's fast state 1-8 (docs/model.md; rules.impact_zone has none).
+#: about 0.3, runs in the flight counter's fast state (rules.impact_zone = false) 1-8 (docs/model.md; the
+#: default stirred jet cells have none).
 SPEED_CAP_WARNING = 0.5
 
 
@@ -416,6 +418,7 @@ class _Run:
         last = self.rows[-1]
         return {
             "version": __version__,
+            "model_generation": GENERATION,
             "status": status,
             "arch": "cpu" if self.arch_used in ("x64", "arm64") else self.arch_used,
             "arch_detail": self.arch_used,

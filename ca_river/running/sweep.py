@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from ca_river.errors import SceneError
+from ca_river.model.generation import GENERATION, HISTORY, describe
 from ca_river.running.io import atomic_write_text, write_csv, write_json
 from ca_river.running.rundir import RunDir
 from ca_river.model.scene import _toml_value, check_value, dumps_scene, load_scene, read_toml
@@ -129,10 +130,18 @@ def _row(sweep: Sweep, point: dict, run_dir: Path) -> dict:
 
 
 def _check_same_scene(run_dir: Path, scene: dict, point: dict) -> None:
-    """Refuse to resume into a run folder that ran another scene (a sweep file changed since)."""
+    """Refuse to resume into a run folder that ran another scene (a sweep file changed since) or
+    on another generation of the rules (the code changed since)."""
     run = RunDir(run_dir)
     if run.scene_text() is None:
         return
+    if run.status() is not None:
+        ran_on = run.summary().get("model_generation")
+        if ran_on != GENERATION:
+            raise SceneError(
+                f"--resume: {run_dir} ran on {describe(ran_on)} of the rules, this code is generation {GENERATION} "
+                f"({HISTORY[GENERATION]}): its numbers would not be this model's; use a new --out or --force "
+                "to start over.")
     ran = run.scene()
     for section, keys in scene.items():
         if not isinstance(keys, dict):

@@ -7,7 +7,7 @@ grains bounce off radially outward at ``material.restitution`` sqrt(2 g
 ``source.drop_height_cm``) (capped at vmax) and fly ``material.saltation_cm`` before they
 may settle; the cell's velocity and flight are the mass-weighted means.
 
-With ``rules.impact_zone`` (session 7's candidate default, off for now: issue 15) there is no
+With ``rules.impact_zone`` (the default since session 8; false: the flight counter above) there is no
 flight counter: the rolling layer on the jet's cells (:func:`stirred_cells`) neither settles
 nor brakes, as a flying one (the falling grains keep it stirred), while the funnel pours
 (``source.pour_s``) and the layer is thinner than what the jet lays on its footprint in one
