@@ -95,3 +95,18 @@ def test_the_saltation_fast_state_is_flagged_not_silent(tmp_path, zone, jet_radi
     assert (errors["speed_cap_hits_per_step"] > 0.5) == warned
     assert bool(errors["warnings"]) == warned
     assert ("ca-river: warning: the speed cap bound" in res.stderr) == warned
+
+
+@pytest.mark.parametrize("dx, warned", [(0.2, True), (0.1, False)])
+def test_a_jet_on_one_cell_is_flagged(tmp_path, dx, warned):
+    # at dx 0.2 the default jet (radius 0.15 cm) lands on its impact cell only, which bounces no
+    # grain: no crater, and no river formed there in any run (docs/model.md, session 8)
+    from conftest import run_cli
+
+    out = tmp_path / "run"
+    res = run_cli("run", "bcii", "--out", str(out), "--quiet", "--threads", "1", "--set", "lattice.size_cm=3",
+                  "--set", "run.duration_s=1", "--set", "observe.river=false", "--set", f"lattice.dx_cm={dx}")
+    assert res.returncode == 0, res.stderr
+    warnings = json.loads((out / "summary.json").read_text())["errors"]["warnings"]
+    assert any("lands on one cell" in w for w in warnings) == warned
+    assert ("no crater forms" in res.stderr) == warned

@@ -31,6 +31,14 @@ from ca_river.model.scene import dumps_scene
 SPEED_CAP_WARNING = 0.5
 
 
+def unresolved_jet(scene: dict) -> str:
+    """The warning for a jet that lands on one cell: it bounces no grain anywhere (docs/model.md)."""
+    return (f"the jet (source.jet_radius_cm = {scene['source']['jet_radius_cm']:g}) lands on one cell of "
+            f"lattice.dx_cm = {scene['lattice']['dx_cm']:g}, the impact point itself, so no grain bounces off it "
+            "and no crater forms: the revolving river was seen only with the jet over 4 cells or more "
+            "(lattice.dx_cm at most about 0.14 cm at the default jet; docs/model.md, 'The one model of session 8').")
+
+
 def check_out_dir(out: Path, force: bool = False, resume: bool = False) -> None:
     """Refuse an output folder that cannot be written or already holds a run.
 
@@ -405,6 +413,8 @@ class _Run:
                 f"the speed cap bound {after:.2f} times per step after the pour's first {START_UP_S:g} s (at most "
                 f"about 0.3 in well-behaved runs), which flattens the flank, so results are suspect; likely because "
                 f"{'; '.join(speed_cap_causes(self.scene, p))}.")
+        if (p.saltation or p.impact_zone) and len(p.jet_cells) == 1:
+            warnings.append(unresolved_jet(self.scene))
         return {"mass_residual_cm3": p.quanta_to_cm3(balance["residual"]),
                 "speed_cap_hits": hits,
                 "speed_cap_hits_per_step": per_step,
