@@ -127,3 +127,12 @@ def test_a_disk_too_small_for_the_run_is_refused_before_it_starts(tmp_path, monk
     monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10**6, 10**6 - 1000, 1000))
     with pytest.raises(SceneError, match="MiB free"):
         check_disk_space(tmp_path, 10**7)
+
+
+def test_a_folder_named_like_a_built_in_scene_does_not_hide_it(tmp_path, monkeypatch):
+    # the segregation experiment, run where a hele_shaw/ experiment folder lay, read the folder
+    # as its scene file and stopped (session 8)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "hele_shaw").mkdir()
+    scene, name = load_scene("hele_shaw")
+    assert name == "hele_shaw" and scene["boundary"]["kind"] == "hele_shaw"

@@ -542,7 +542,9 @@ def load_scene(source: str | Path | None = None, sets: list[str] | None = None) 
     """
     source = source or "bcii"
     path = Path(source)
-    if path.suffix == ".toml" or path.exists():
+    # a folder of the same name (a run or experiment folder called hele_shaw, say) is not a scene
+    # file: the built-in scene is meant
+    if path.suffix == ".toml" or path.is_file():
         name, where = path.stem, str(path)
     else:
         found = data.find("scenes", str(source))
