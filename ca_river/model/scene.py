@@ -100,7 +100,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "thin_friction": Key(True, bool, "-", "friction of the rolling layer rises from tan(Phi1) towards tan(Phi0) as it thins (mu(h), the inverse of h_stop)"),
         "rest_static": Key(True, bool, "-", "a rolling layer that has come to rest settles on any slope up to Phi0 (static friction), not only below Phi1"),
         "saltation": Key(True, bool, "-", "landing grains bounce off the jet's cells radially outward and fly material.saltation_cm before they can settle (a flight counter), or with rules.impact_zone keep the jet's cells stirred"),
-        "impact_zone": Key(True, bool, "-", "with rules.saltation: the rolling layer on the jet's cells neither settles nor brakes (the falling grains keep it stirred) while it is thinner than what the jet lays in one flight time, F (material.saltation_cm / bounce speed) / (pi source.jet_radius_cm^2), in cm at every cell size; the grains land there with the bounce velocity, radially outward; it has no fast state at any cell size or flux (docs/model.md, 'The saltation rule repaired (session 7)'); false: the flight counter of sessions 1-7, whose fast state the jet's cell count picks"),
+        "impact_zone": Key(True, bool, "-", "with rules.saltation: the rolling layer on the jet's cells neither settles nor brakes (the falling grains keep it stirred) while it is thinner than what the jet lays in one flight time, F (material.saltation_cm / bounce speed) / (pi source.jet_radius_cm^2), in cm at every cell size; the grains land there with the bounce velocity, radially outward; it has no fast state at any cell size or flux (docs/model.md, 'The saltation rule repaired (session 7)'; refused with a jet narrower than half a cell or material.saltation_cm above 1.2, where it digs a volcano); false: the flight counter of sessions 1-7, whose fast state the jet's cell count picks"),
         "vector_gravity": Key(True, bool, "-", "gravity acts on the layer's velocity as a vector (the 3x3 gradient of h + m): a layer rolling uphill slows down, so a crater's wall can hold moving grains (off: the speed grows with the steepest drop whatever the direction of motion)"),
         "flow_exponent": Key(2, int, "-", "the transport weights are (slope + inertia term)^p: p = 2 concentrates the flow on the steepest path (flow concentration), p = 1 is multiple-flow-direction", 1, 2),
         "erosion_per_s": Key(45.155, float, "1/s", "BCRE exchange rate for moving layers: a layer faster than stop_speed on a bed steeper than Phi1 lifts erosion_per_s * dt * m * (tan s - tan Phi1) / tan Phi1 of its bed per step of dt (at most the excess over Phi1; erosion_per_s * dt at most 1), so a river digs its bed towards Phi1; the default is 0.1 per step of the default time step (2.215 ms); 0: off", 0.0, 1e4),
@@ -122,7 +122,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "ladder_window_s": Key(5.0, float, "s", "hele_shaw: window over which the share of samples in which the foot does not advance is taken (the x_ci criterion)", 0.0, 1e6, lo_open=True),
     },
     "numerics": {
-        "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step", 0.0, 1.0, lo_open=True),
+        "courant": Key(0.5, float, "-", "largest distance moved per step, in cells; sets the time step (below 0.1 refused: the piles flatten, session 8)", 0.0, 1.0, lo_open=True),
         "skip_frozen": Key(True, bool, "-", "skip 16x16 blocks where nothing moved (the result is the same bit for bit)"),
         "serial_max_cells": Key(4096, int, "cells", "on the CPU, lattices of at most this many cells, and with skip_frozen larger ones while their awake blocks hold at most this many cells, run 64 steps per launch in serial loops (on 2 cores 10x faster at 16^2, 1.4x at 64^2: ca-river bench; the same bits either way); 0: never", 0, 2**31 - 1),
         "quanta_per_cell": Key(256, int, "-", "height quanta per cell size: the mass unit is dx^3/quanta_per_cell (at most 4096: 65536 overflowed, issue 15's stability table)", 8, 4096),
@@ -456,7 +456,33 @@ def jet_runout_cm(scene: dict) -> float:
 #: The lowest rest angle whose pile the model gets right (issue 15, 12 cm table, 10 cm^3, then 2 s at rest,
 #: Phi1 = Phi0 - 3 deg or so: 30/27 -> 28.8 deg, 25/22 -> 23.7, 20/17 -> 17.7; 15/12 -> 9.3, 10/8 -> 5.7,
 #: 6/5 -> 3.0, 3/2 -> -0.5: below 20 deg the flank comes out 2-3 deg under Phi1).
+#: Below this Courant number the model's piles flatten (session 8; docs/model.md).
+MIN_COURANT = 0.1
+#: The longest saltation the stirred jet cells (rules.impact_zone) were measured to build a pile with.
+MAX_STIRRED_SALTATION_CM = 1.2
 MIN_REST_ANGLE_DEG = 20.0
+
+
+def _check_stirred_jet(scene: dict) -> None:
+    """Refuse the stirred jet cells (rules.impact_zone) where they were measured to dig a volcano:
+    a jet narrower than half a cell (the threshold F t / (pi a^2) is unbounded) or a flight longer
+    than MAX_STIRRED_SALTATION_CM (docs/model.md, 'The one model of session 8')."""
+    rules, mat, src, lat, bnd = scene["rules"], scene["material"], scene["source"], scene["lattice"], scene["boundary"]
+    if not (rules["saltation"] and rules["impact_zone"] and mat["saltation_cm"] > 0) or bnd["kind"] == "hele_shaw":
+        return
+    instead = "or rules.impact_zone = false (the flight counter)"
+    if src["jet_radius_cm"] < lat["dx_cm"] / 2:
+        raise SceneError(
+            f"source.jet_radius_cm = {src['jet_radius_cm']:g} is narrower than half a cell (lattice.dx_cm = {lat['dx_cm']:g}): "
+            f"with rules.impact_zone the jet's cells stay stirred while their layer is thinner than F t / (pi a^2), "
+            f"which has no bound for a point jet, so the apex never settles and digs a volcano (flank 2-5 deg measured); "
+            f"use source.jet_radius_cm >= {lat['dx_cm'] / 2:g} {instead}.")
+    if mat["saltation_cm"] > MAX_STIRRED_SALTATION_CM:
+        raise SceneError(
+            f"material.saltation_cm = {mat['saltation_cm']:g} is more than {MAX_STIRRED_SALTATION_CM:g} cm: with "
+            f"rules.impact_zone the jet's cells stay stirred for a whole flight's pour, and from about 2.4 cm that keeps "
+            f"the apex from settling (flank 29 deg on a 7 cm table, 3 deg on a 3.2 cm one; 34 deg at 1.2 cm); use "
+            f"material.saltation_cm <= {MAX_STIRRED_SALTATION_CM:g} {instead}.")
 
 
 def _check_resolvable(scene: dict) -> None:
@@ -482,6 +508,12 @@ def _check_resolvable(scene: dict) -> None:
             f"(0.4 is the default) or a smaller material.stop_speed_cm_s.")
     if bnd["kind"] != "hele_shaw" and src["flux_cm3_s"] > 0:
         _check_jet_layer(scene, vmax)
+    _check_stirred_jet(scene)
+    if scene["numerics"]["courant"] < MIN_COURANT:
+        raise SceneError(
+            f"numerics.courant = {scene['numerics']['courant']:g} is below {MIN_COURANT:g}, where the model's piles flatten "
+            f"(a 3.2 cm pile's flank at 17 deg at courant 0.05 and 31 deg at 0.075, against 33 deg at 0.1-0.5, "
+            f"since session 8's rounding repairs; the cause is not isolated); use numerics.courant >= {MIN_COURANT:g} (0.5 is the default).")
     salt = min(mat["restitution"] * math.sqrt(2.0 * GRAVITY_CM_S2 * src["drop_height_cm"]), vmax)
     if scene["rules"]["saltation"] and mat["saltation_cm"] > 0 and salt > 0:
         dt = scene["numerics"]["courant"] * lat["dx_cm"] / vmax
