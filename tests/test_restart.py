@@ -97,3 +97,29 @@ def test_checkpoints_load_without_pickle(tmp_path):
         read_npz(path)
     write_npz(tmp_path / "ok.npz", a=np.arange(3))
     assert read_npz(tmp_path / "ok.npz")["a"].tolist() == [0, 1, 2]
+
+
+def test_a_checkpoint_resumes_across_new_comments_but_not_a_new_generation(tmp_path, reference):
+    """Resuming compares the scene's values, not its text (the keys' comments change with the
+    package), and refuses a checkpoint written on another generation of the rules."""
+    from ca_river.running.io import write_npz
+
+    out = tmp_path / "stopped"
+    proc = _start(out, 2)
+    wait_for_checkpoint_step(out, 900, proc)
+    proc.kill()
+    proc.wait()
+    ckpt = read_npz(out / "checkpoint.npz")
+    ckpt["scene_toml"] = np.array(str(ckpt["scene_toml"]).replace("# [", "#  ["))   # the comments reworded
+    write_npz(out / "checkpoint.npz", **ckpt)
+    old = dict(ckpt)
+    old.pop("model_generation")            # as generation 7 wrote it
+    write_npz(tmp_path / "old.npz", **old)
+    (tmp_path / "keep.npz").write_bytes((out / "checkpoint.npz").read_bytes())
+    (out / "checkpoint.npz").write_bytes((tmp_path / "old.npz").read_bytes())
+    res = run_cli("run", "--resume", str(out), "--threads", "2", "--quiet")
+    assert res.returncode == 2 and "generation 7 or older" in res.stderr, res.stderr
+    (out / "checkpoint.npz").write_bytes((tmp_path / "keep.npz").read_bytes())
+    res = run_cli("run", "--resume", str(out), "--threads", "2", "--quiet")
+    assert res.returncode == 0, res.stderr
+    _assert_identical(out, reference[2])

@@ -10,6 +10,7 @@ import signal
 import sys
 import threading
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from ca_river.running.io import atomic_write_text, write_csv, write_json, write_
 from ca_river.observe.segregation import snapshot_fields
 from ca_river.running.observers import Sample, observers_for
 from ca_river.running.rundir import RunDir
-from ca_river.model.generation import GENERATION
+from ca_river.model.generation import GENERATION, describe
 from ca_river.model.params import make_params
 from ca_river.model.scene import dumps_scene
 
@@ -284,13 +285,20 @@ class _Run:
         write_npz(self.folder.checkpoint_path, step=np.int64(self.step), injected=np.int64(injected),
                   outflow=np.int64(outflow), speed_cap_hits=np.int64(self.engine.speed_cap_hits()),
                   rows=table.reshape(-1, len(self.columns)), scene_toml=np.array(self.scene_text),
+                  model_generation=np.int64(GENERATION),
                   wall_s=np.float64(self.wall_before + time.perf_counter() - self.wall0),
                   cpu_s=np.float64(self.cpu_before + time.process_time() - self.cpu0),
                   **remembered, **self.cap_monitor.remembered(), **{f"state_{k}": v for k, v in state.items()})
 
     def restore(self, ckpt: dict) -> None:
-        if str(ckpt["scene_toml"]) != self.scene_text:
+        # the values, not the text: the keys' comments may have changed with the package
+        if tomllib.loads(str(ckpt["scene_toml"])) != tomllib.loads(self.scene_text):
             raise SceneError(f"--resume {self.out}: {RunDir.SCENE} no longer matches the checkpoint.")
+        written_on = int(ckpt["model_generation"]) if "model_generation" in ckpt else None
+        if written_on != GENERATION:
+            raise SceneError(f"--resume {self.out}: the checkpoint was written on {describe(written_on)} of the rules, "
+                             f"this code is generation {GENERATION}, so the run would not continue the same model; "
+                             "start it again with --force.")
         self.engine.load_state({k[6:]: v for k, v in ckpt.items() if k.startswith("state_")})
         self.engine.set_counters(int(ckpt["injected"]), int(ckpt["outflow"]))
         self.engine.set_speed_cap_hits(int(ckpt.get("speed_cap_hits", 0)))
