@@ -155,7 +155,7 @@ def measure_run(run_dir: Path) -> dict:
     labels, speeds = regimes.label_history(ts, scene)
     t, r = ts["time_s"], ts["radius_cm"]
     settled = t - t[0] >= scene["observe"]["river_window_s"] / 2     # the first window has no settled label
-    radii = regimes.share_radii(r, labels, settled)
+    radii = regimes.pile_radii(t, r, labels, scene["observe"]["river_window_s"] / 2)
     fronts = speeds > 0
     starts = fronts & ~np.r_[False, fronts[:-1]]
     flowing = np.nan_to_num(ts["foot_flux_cm3"]) > 1e-4

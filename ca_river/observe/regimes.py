@@ -240,6 +240,23 @@ def _first_r1(centre, continuous, hold_cm: float) -> float:
     return math.nan
 
 
+def pile_radii(time_s, radius_cm, labels, window_s: float) -> dict:
+    """:func:`share_radii` of a run's history, over its settled samples: those a labelling window
+    ``window_s`` after the first sample, with a pile (label not ``none``). What ``summary.json``
+    and the phase-diagram experiment report.
+
+    Examples
+    --------
+    >>> t = np.arange(0.0, 100.0, 0.5)
+    >>> labels = ["unstable"] * 40 + ["continuous"] * 80 + ["intermittent"] * 80
+    >>> {k: round(v, 2) for k, v in pile_radii(t, 1 + t / 20, labels, 10.0).items() if k in ("r1", "r2", "r3")}
+    {'r1': 2.0, 'r2': 3.9, 'r3': 4.25}
+    """
+    t = np.asarray(time_s, float)
+    settled = (t - t[0] >= window_s) & (np.asarray(labels) != "none")
+    return share_radii(radius_cm, labels, settled)
+
+
 def share_radii(radius_cm, labels, settled, window_cm: float = WINDOW_CM, step_cm: float = STEP_CM,
                 r1_hold_cm: float = R1_HOLD_CM, r2_min: float = INTERMITTENT_MIN,
                 r2_hold_cm: float = R2_HOLD_CM) -> dict:

@@ -171,14 +171,14 @@ class RiverObserver(Observer):
         the onset included), and the regime's shares and transition radii."""
         labels, _ = self.labels(rows)
         times, radius = [r["time_s"] for r in rows], [r["radius_cm"] for r in rows]
-        radii = regimes.transition_radii(times, radius, labels, window_s=self.scene["observe"]["river_window_s"] / 2)
+        radii = regimes.pile_radii(times, radius, labels, self.scene["observe"]["river_window_s"] / 2)
         read = river.turns_after_onset(times, radius, [r["river_azimuth_deg"] for r in rows], labels)
         return {"river": {"onset_time_s": read["onset_time_s"], "onset_radius_cm": read["onset_radius_cm"],
                           "turns_after_onset": read["turns_after_onset"], "direction": read["direction"],
                           "net_turns": self.tracker.revolutions,
                           "flowing_samples": self.tracker.n_flowing,
                           "regime_shares": {lab: labels.count(lab) / len(labels) for lab in (NO_PILE,) + regimes.LABELS},
-                          **{f"{k}_cm": v for k, v in radii.items()}}}
+                          **{f"{k}_cm": radii[k] for k in ("r1", "r2", "r3")}}}
 
     def checkpoint(self) -> dict[str, np.ndarray]:
         return {"tracker": np.array(json.dumps(self.tracker.state()))}
