@@ -139,7 +139,8 @@ def test_a_folder_named_like_a_built_in_scene_does_not_hide_it(tmp_path, monkeyp
 
 
 @pytest.mark.parametrize("sets, says", [
-    (["source.jet_radius_cm=0"], "narrower than half a cell"),
+    (["source.jet_radius_cm=0"], "lays in one flight time"),
+    (["source.jet_radius_cm=0.05"], "use source.jet_radius_cm >= 0.074"),
     (["material.saltation_cm=2.4"], "more than 1.2 cm"),
     (["numerics.courant=0.05"], "below 0.1"),
 ])
