@@ -83,7 +83,10 @@ def plan(fast: bool = False) -> list[Point]:
     # would take 3 and 8 times the 0.05 cm pile's CPU; the river at 0.071 cm about 4 CPU minutes)
     pile = [Point("pile", dx) for dx in (0.2, 0.141, 0.1, 0.071, 0.05)]
     pile += [Point("pile", 0.1, c) for c in (1.0, 0.25)] + [Point("pile", 0.1, seed=2)]
-    riv = [Point("river", dx) for dx in (0.2, 0.141, 0.1)] + [Point("river", 0.141, seed=1)]
+    # the river at 0.05 cm (about 7 CPU minutes) is its finest reference, and at courant 0.25 its
+    # step dependence (session 8: steadier there than at the default 0.5)
+    riv = [Point("river", dx) for dx in (0.2, 0.141, 0.1, 0.05)] + [Point("river", 0.1, 0.25)]
+    riv += [Point("river", 0.141, seed=1)]
     return pile + riv
 
 
