@@ -246,7 +246,7 @@ def measure(run: str, bin_cm: float) -> tuple[list[dict], dict]:
     labels, speeds = regimes.label_history(ts, scene)
     t, r = np.asarray(ts["time_s"], float), np.asarray(ts["radius_cm"], float)
     window = scene["observe"]["river_window_s"] / 2
-    settled = t - t[0] >= window                     # the first window has no settled label
+    settled = regimes.settled_samples(t, labels, window)
     edges = np.arange(0.0, math.ceil(float(np.nanmax(r)) / bin_cm) * bin_cm + bin_cm, bin_cm)
     flux, tan_phi0 = scene["source"]["flux_cm3_s"], math.tan(math.radians(scene["material"]["rest_angle_deg"]))
     runout = scene["material"]["runout_cm"]

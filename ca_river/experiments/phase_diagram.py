@@ -154,8 +154,9 @@ def measure_run(run_dir: Path) -> dict:
     scene, ts = run.scene(), run.timeseries()
     labels, speeds = regimes.label_history(ts, scene)
     t, r = ts["time_s"], ts["radius_cm"]
-    settled = t - t[0] >= scene["observe"]["river_window_s"] / 2     # the first window has no settled label
-    radii = regimes.pile_radii(t, r, labels, scene["observe"]["river_window_s"] / 2)
+    window = scene["observe"]["river_window_s"] / 2
+    settled = regimes.settled_samples(t, labels, window)
+    radii = regimes.pile_radii(t, r, labels, window)
     fronts = speeds > 0
     starts = fronts & ~np.r_[False, fronts[:-1]]
     flowing = np.nan_to_num(ts["foot_flux_cm3"]) > 1e-4

@@ -139,7 +139,7 @@ def measure_pile(run_dir: Path, until_s: float = math.inf) -> tuple[dict, list[d
     t, r = np.asarray(ts["time_s"], float), np.asarray(ts["radius_cm"], float)
     window = scene["observe"]["river_window_s"] / 2
     radii = regimes.pile_radii(t, r, labels, window)
-    settled = t - t[0] >= window                     # the first window has no settled label
+    settled = regimes.settled_samples(t, labels, window)
     lab = np.asarray(labels)
     turns = river.turns_after_onset(t, r, ts["river_azimuth_deg"], labels)
     azimuth = np.asarray(ts["river_azimuth_deg"], float)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ca_river.model.scene import lattice_shape
+from ca_river.model.scene import bounce_speed_cm_s, lattice_shape, stirred_layer_cm
 
 GRAVITY_CM_S2 = 981.0
 VEL_ONE = 1 << 12          # velocity fixed point: units per (cell / step)
@@ -196,8 +196,7 @@ def make_params(scene: dict) -> Params:
     mu = math.tan(math.radians(phi1))
     # Grains leave the flank at the speed whose Coulomb run-out on the floor is delta_r.
     vmax_cm_s = math.sqrt(2.0 * GRAVITY_CM_S2 * mu * mat["runout_cm"])
-    impact = math.sqrt(2.0 * GRAVITY_CM_S2 * src["drop_height_cm"])
-    salt_cm_s = min(mat["restitution"] * impact, vmax_cm_s)
+    salt_cm_s = bounce_speed_cm_s(scene)
     dt = num["courant"] * dx / vmax_cm_s
     vel_per_cm_s = dt / dx * VEL_ONE
     accel_per_tan = GRAVITY_CM_S2 * dt * dt / dx * VEL_ONE      # velocity units per step per unit tangent
@@ -230,7 +229,7 @@ def make_params(scene: dict) -> Params:
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
         saltation=salt_on and flight > 0, impact_zone=zone,
-        stir_quanta=_stir_quanta(scene, salt_cm_s, q_cm) if zone else 0,
+        stir_quanta=_stir_quanta(scene, q_cm) if zone else 0,
         stir_until=_stir_until(pour_steps) if zone else 0, quenched_noise=rules["quenched_noise_deg"] > 0,
         skip_frozen=num["skip_frozen"], mirror=scene["run"]["mirror"], serial_max_cells=num["serial_max_cells"],
         vmax_cm_s=vmax_cm_s, salt_speed_cm_s=salt_cm_s,
@@ -310,14 +309,8 @@ def _stir_until(pour_steps: float) -> int:
     return math.ceil(pour_steps) if math.isfinite(pour_steps) else 2**62
 
 
-def _stir_quanta(scene: dict, salt_cm_s: float, q_cm: float) -> int:
-    """rules.impact_zone: the layer the jet lays on its footprint in one flight time, F t / A (quanta).
-
-    t = material.saltation_cm / the bounce speed; A the jet's area in cm^2, pi a^2 (a =
-    source.jet_radius_cm), or in the Hele-Shaw cell its line across the gap, 2 a w: physical,
-    not the cells it lands on, so the threshold is the same at every cell size."""
-    src, mat, bnd = scene["source"], scene["material"], scene["boundary"]
-    a = src["jet_radius_cm"]
-    area = 2.0 * a * bnd["gap_cm"] if bnd["kind"] == "hele_shaw" else math.pi * a * a
-    flight_s = mat["saltation_cm"] / salt_cm_s
-    return min(max(1, round(src["flux_cm3_s"] * flight_s / max(area, 1e-12) / q_cm)), 2**62)
+def _stir_quanta(scene: dict, q_cm: float) -> int:
+    """rules.impact_zone: the threshold :func:`~ca_river.model.scene.stirred_layer_cm` in quanta
+    (2^62, never reached, where it is infinite)."""
+    layer = stirred_layer_cm(scene)
+    return min(max(1, round(layer / q_cm)), 2**62) if math.isfinite(layer) else 2**62

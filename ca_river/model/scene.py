@@ -482,9 +482,8 @@ def _check_stirred_jet(scene: dict) -> None:
             f"the apex from settling (flank 29 deg on a 7 cm table, 3 deg on a 3.2 cm one; 34 deg at 1.2 cm); use "
             f"material.saltation_cm <= {MAX_STIRRED_SALTATION_CM:g} {instead}.")
     bounce = bounce_speed_cm_s(scene)
-    area = math.pi * src["jet_radius_cm"] ** 2
     if src["flux_cm3_s"] > 0 and bounce > 0:
-        layer = math.inf if area == 0 else src["flux_cm3_s"] * mat["saltation_cm"] / bounce / area
+        layer = stirred_layer_cm(scene)
         if layer > MAX_STIRRED_LAYER_CM:
             need = math.sqrt(src["flux_cm3_s"] * mat["saltation_cm"] / bounce / (math.pi * MAX_STIRRED_LAYER_CM))
             raise SceneError(
@@ -493,6 +492,21 @@ def _check_stirred_jet(scene: dict) -> None:
                 f"{src['jet_radius_cm']:g}), more than the {MAX_STIRRED_LAYER_CM:g} cm a pile was measured to grow under: "
                 f"a point jet's apex never settles and digs a volcano (flank 2-5 deg); use source.jet_radius_cm >= "
                 f"{_round_up(need):g} {instead}.")
+
+
+def stirred_layer_cm(scene: dict) -> float:
+    """rules.impact_zone's threshold h_c (cm): the layer the jet lays on its footprint in one flight
+    time, F (material.saltation_cm / bounce speed) / A. A is the jet's own area, pi a^2 (a =
+    source.jet_radius_cm), or in the Hele-Shaw cell its line across the gap, 2 a w: physical, not the
+    cells it lands on, so the threshold is the same at every cell size. Infinite where A or the
+    bounce speed is 0."""
+    src, mat, bnd = scene["source"], scene["material"], scene["boundary"]
+    a = src["jet_radius_cm"]
+    area = 2.0 * a * bnd["gap_cm"] if bnd["kind"] == "hele_shaw" else math.pi * a * a
+    bounce = bounce_speed_cm_s(scene)
+    if area <= 0 or bounce <= 0:
+        return math.inf
+    return src["flux_cm3_s"] * (mat["saltation_cm"] / bounce) / area
 
 
 def bounce_speed_cm_s(scene: dict) -> float:

@@ -252,9 +252,14 @@ def pile_radii(time_s, radius_cm, labels, window_s: float) -> dict:
     >>> {k: round(v, 2) for k, v in pile_radii(t, 1 + t / 20, labels, 10.0).items() if k in ("r1", "r2", "r3")}
     {'r1': 2.0, 'r2': 3.9, 'r3': 4.25}
     """
+    return share_radii(radius_cm, labels, settled_samples(time_s, labels, window_s))
+
+
+def settled_samples(time_s, labels, window_s: float) -> np.ndarray:
+    """Which samples have a settled label: a labelling window ``window_s`` after the first sample
+    (the first window's labels read a partial window), with a pile (label not ``none``)."""
     t = np.asarray(time_s, float)
-    settled = (t - t[0] >= window_s) & (np.asarray(labels) != "none")
-    return share_radii(radius_cm, labels, settled)
+    return (t - t[0] >= window_s) & (np.asarray(labels) != "none")
 
 
 def share_radii(radius_cm, labels, settled, window_cm: float = WINDOW_CM, step_cm: float = STEP_CM,
