@@ -25,7 +25,7 @@ import numpy as np
 
 from ca_river.experiments import stability as S
 from ca_river.model.engine import Engine, init_taichi
-from ca_river.model.params import make_params
+from ca_river.model.params import make_params, stop_pouring_after
 from ca_river.model.scene import load_scene
 from ca_river.observe import river
 from ca_river.observe.observables import footprint_radius_cm
@@ -38,10 +38,10 @@ def run(name: str, sets: list[str], pour_s: float, relax_s: float) -> dict:
     scene, _ = load_scene("bcii", sets)
     p = make_params(scene)
     init_taichi("cpu", 1)
-    eng = Engine(p)
     pour = min(math.ceil(pour_s / p.dt_s), S.MAX_STEPS)
     total = min(pour + math.ceil(relax_s / p.dt_s), S.MAX_STEPS + S.MAX_STEPS // 2)
-    p.pour_steps = min(p.pour_steps, pour)
+    stop_pouring_after(p, pour)
+    eng = Engine(p)
     done, hits0, series = 0, 0, []
     for k in range(1, SAMPLES + 1):
         n = total * k // SAMPLES - done

@@ -110,3 +110,25 @@ def test_a_jet_on_one_cell_is_flagged(tmp_path, dx, warned):
     warnings = json.loads((out / "summary.json").read_text())["errors"]["warnings"]
     assert any("lands on one cell" in w for w in warnings) == warned
     assert ("no crater forms" in res.stderr) == warned
+
+
+def test_a_finished_point_is_reused_only_on_this_generation_and_scene(tmp_path):
+    """``run_point`` reuses a finished run of the same scene values, whatever its comments, and only one
+    that ran on this generation of the rules (a run of an older model is run again)."""
+    from ca_river.experiments.convergence import _reusable, plan, resolve
+    from ca_river.model.generation import GENERATION
+    from ca_river.model.scene import dumps_scene
+    from ca_river.running.io import write_json
+    from ca_river.running.rundir import RunDir
+
+    scene = resolve(plan(fast=True)[0], None)
+    run = RunDir(tmp_path / "run")
+    run.path.mkdir()
+    run.scene_path.write_text("# written by hand\n" + dumps_scene(scene))
+    write_json(run.summary_path, {"status": "complete", "model_generation": GENERATION})
+    assert _reusable(run, scene)
+    write_json(run.summary_path, {"status": "complete", "model_generation": GENERATION - 1})
+    assert not _reusable(run, scene)
+    write_json(run.summary_path, {"status": "complete", "model_generation": GENERATION})
+    other = {**scene, "source": {**scene["source"], "flux_cm3_s": scene["source"]["flux_cm3_s"] * 2}}
+    assert not _reusable(run, other)

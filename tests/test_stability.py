@@ -62,3 +62,19 @@ def test_no_cone_is_expected_under_a_wide_jet_or_on_the_edge():
     assert "covers the flank window" in why("source.jet_radius_cm=1.5")
     assert "from the table's edge" in why("source.x_cm=1.6")
     assert why("source.x_cm=1.6", "boundary.kind=box") == ""     # a closed wall holds the pile: a cone against it
+
+
+def test_stopping_the_pour_stops_the_jets_stirring_too():
+    """The table pours, then lets the pile rest: the stirred jet cells (rules.impact_zone) must stop with the
+    funnel. Until session 9 the harness cut only the injection, so the apex stayed stirred while the pile
+    rested (run-out 0.1 cm at dx 0.05: a flank of 24.4 deg, 32.6 deg with the stirring stopped)."""
+    from ca_river.model.params import make_params, stop_pouring_after
+    from ca_river.model.scene import load_scene
+
+    stirred = make_params(load_scene("bcii", ["lattice.size_cm=3.2"])[0])
+    assert stirred.stir_until > 10**15                    # the funnel pours the whole run
+    stop_pouring_after(stirred, 1234)
+    assert stirred.pour_steps == 1234 and stirred.stir_until == 1234
+    counter = make_params(load_scene("bcii", ["lattice.size_cm=3.2", "rules.impact_zone=false"])[0])
+    stop_pouring_after(counter, 1234)
+    assert counter.pour_steps == 1234 and counter.stir_until == 0   # no stirred cells: nothing to stop

@@ -31,7 +31,8 @@ from ca_river.running.rundir import RunDir
 from ca_river.observe.observables import impact_centre
 from ca_river.experiments.kinematics import measure_run
 from ca_river.running.runner import run_scene
-from ca_river.model.scene import SCHEMA, dumps_scene, load_scene
+from ca_river.model.scene import SCHEMA, load_scene
+from ca_river.model.generation import GENERATION
 
 COLUMNS = ["dx_cm", "dt_s", "wall_s", "steps", "quantity", "value", "error_vs_finest", "error_vs_law"]
 RUN_COLUMNS = ["run", "scene", "dx_cm", "courant", "seed", "dt_s", "steps", "cells", "wall_s", "cpu_s",
@@ -99,12 +100,19 @@ def resolve(point: Point, scenes: dict | None = None) -> dict:
     return load_scene(source, sets)[0]
 
 
+def _reusable(run: RunDir, scene: dict) -> bool:
+    """Whether ``run`` finished the same scene values (its comments and layout aside) on this generation."""
+    if run.scene_text() is None or run.status() != "complete":
+        return False
+    return run.summary().get("model_generation") == GENERATION and run.scene() == scene
+
+
 def run_point(point: Point, out: Path, scenes: dict | None = None, threads: int | None = 1) -> tuple[dict, Path]:
-    """Run one point into ``out/runs/NAME`` (a complete run of the same scene is reused); return
-    its summary and folder."""
+    """Run one point into ``out/runs/NAME`` (a complete run of the same scene values, on this
+    generation of the rules, is reused); return its summary and folder."""
     scene = resolve(point, scenes)
     run = RunDir(Path(out) / "runs" / point.name)
-    if run.scene_text() == dumps_scene(scene) and run.status() == "complete":
+    if _reusable(run, scene):
         return run.summary(), run.path
     return run_scene(scene, run.path, threads=threads, force=True, progress=False), run.path
 

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from ca_river.errors import SceneError
-from ca_river.model.params import INV_DIST, SLOPE_ONE, STENCIL, VEL_ONE, make_params
+from ca_river.model.params import INV_DIST, SLOPE_ONE, STENCIL, VEL_ONE, make_params, stop_pouring_after
 from ca_river.model.scene import load_scene
 from ca_river.observe import river
 from ca_river.observe.observables import footprint_radius_cm, impact_centre
@@ -330,10 +330,10 @@ def run_case(name: str, sets: list[str], pour_s: float, relax_s: float, threads:
     try:
         p = make_params(scene)
         init_taichi("cpu", threads)
-        eng = Engine(p)
         pour = min(math.ceil(pour_s / p.dt_s), MAX_STEPS)
         total = min(pour + math.ceil(relax_s / p.dt_s), MAX_STEPS + MAX_STEPS // 2)
-        p.pour_steps = min(p.pour_steps, pour)   # pour these steps (or until source.pour_s), then let the pile rest
+        stop_pouring_after(p, pour)   # pour these steps (or until source.pour_s), then let the pile rest
+        eng = Engine(p)               # (after: the engine writes the jet's stirring time into its fields)
         done, monitor = 0, SpeedCapMonitor(scene, p)
         for k in range(1, SAMPLES + 1):
             eng.advance(total * k // SAMPLES - done)

@@ -303,6 +303,14 @@ def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float, alon
     p.jet_vel = vel
 
 
+def stop_pouring_after(p: Params, steps: int) -> None:
+    """Let the funnel of ``p`` pour at most ``steps`` steps (for harnesses that pour, then let the pile
+    rest): the injection and, with rules.impact_zone, the jet's stirring both stop there."""
+    p.pour_steps = min(p.pour_steps, steps)
+    if p.stir_until:
+        p.stir_until = _stir_until(p.pour_steps)
+
+
 def _stir_until(pour_steps: float) -> int:
     """rules.impact_zone: the first step the funnel no longer pours, as an integer the kernels read
     (2^62 for a funnel that pours the whole run)."""
