@@ -141,12 +141,12 @@ def test_a_folder_named_like_a_built_in_scene_does_not_hide_it(tmp_path, monkeyp
 @pytest.mark.parametrize("sets, says", [
     (["source.jet_radius_cm=0"], "lays in one flight time"),
     (["source.jet_radius_cm=0.05"], "use source.jet_radius_cm >= 0.074"),
-    (["material.saltation_cm=2.4"], "more than 1.2 cm"),
+    (["material.saltation_cm=2.6"], "a shorter material.saltation_cm"),
     (["numerics.courant=0.05"], "below 0.1"),
 ])
 def test_scenes_measured_to_flatten_are_refused_with_a_way_out(sets, says):
-    # session 8's stability table: the stirred jet cells dig a volcano under a point jet or a long
-    # flight (flank 2-5 deg), and the piles flatten below courant 0.1 (17 deg at 0.05)
+    # the stirred jet cells' threshold beyond the thickest a pile was measured to grow under (0.8 cm;
+    # a point jet's is unbounded), and piles that flatten below courant 0.1 (17 deg at 0.05)
     with pytest.raises(SceneError, match=says):
         load_scene("bcii", sets)
     if "numerics" not in sets[0]:          # the flight counter still takes them

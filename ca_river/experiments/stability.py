@@ -43,7 +43,7 @@ import numpy as np
 
 from ca_river.errors import SceneError
 from ca_river.model.params import INV_DIST, SLOPE_ONE, STENCIL, VEL_ONE, make_params, stop_pouring_after
-from ca_river.model.scene import load_scene
+from ca_river.model.scene import load_scene, stirred_layer_cm
 from ca_river.observe import river
 from ca_river.observe.observables import footprint_radius_cm, impact_centre
 from ca_river.running.io import write_csv
@@ -94,6 +94,9 @@ def _key_extremes() -> list[tuple]:
         _case("drop height 0", "source.drop_height_cm=0"),
         _case("drop height 100 cm", "source.drop_height_cm=100"),
         _case("jet radius 0 (refused: stirred jet cells)", "source.jet_radius_cm=0"),
+        _case("jet radius 0.074 cm (thinnest accepted; a stirred layer of 0.8 cm: no cone yet)",
+              "source.jet_radius_cm=0.074"),
+        _case("jet radius 0.074 cm, 12 cm table", "source.jet_radius_cm=0.074", pour=30.0, relax=3.0, base=[]),
         _case("jet radius 0, flight counter", "source.jet_radius_cm=0", "rules.impact_zone=false"),
         _case("jet radius 1.5 cm (just inside the half-table)", "source.jet_radius_cm=1.5"),
         _case("jet radius 100 cm (refused: wider than the table)", "source.jet_radius_cm=100"),
@@ -123,7 +126,10 @@ def _key_extremes() -> list[tuple]:
         _case("run-out 100 cm", "material.runout_cm=100"),
         _case("saltation 0", "material.saltation_cm=0"),
         _case("saltation 1e4 cm (refused: stirred jet cells)", "material.saltation_cm=1e4"),
-        _case("saltation 1.2 cm (longest accepted with the stirred jet cells)", "material.saltation_cm=1.2"),
+        _case("saltation 1.2 cm", "material.saltation_cm=1.2"),
+        _case("saltation 2.4 cm (a stirred layer of 0.77 cm on a 0.75 cm pile: no cone yet)", "material.saltation_cm=2.4"),
+        _case("saltation 2.4 cm, 12 cm table", "material.saltation_cm=2.4", pour=30.0, relax=3.0, base=[]),
+        _case("saltation 2.6 cm (refused: jet layer)", "material.saltation_cm=2.6"),
         _case("saltation 1e4 cm, flight counter", "material.saltation_cm=1e4", "rules.impact_zone=false"),
         _case("restitution 0", "material.restitution=0"),
         _case("restitution 1", "material.restitution=1"),
@@ -269,17 +275,32 @@ def _filled(eng, scene) -> bool:
     return p.quanta_to_cm3(eng.counters()[0]) > cone_cm3
 
 
-def no_cone_because(scene: dict, radius_cm: float) -> str:
-    """Why a pile of footprint radius ``radius_cm`` is not a cone about the impact point ('' where it is).
+def _stirred_layer_cm(scene: dict) -> float:
+    """The stirred jet cells' threshold h_c (cm), 0 where the scene has none."""
+    rules = scene["rules"]
+    if not (rules["saltation"] and rules["impact_zone"] and scene["material"]["saltation_cm"] > 0):
+        return 0.0
+    return stirred_layer_cm(scene)
+
+
+def no_cone_because(scene: dict, radius_cm: float, height_cm: float = math.inf) -> str:
+    """Why a pile of footprint radius ``radius_cm`` and height ``height_cm`` is not a cone about the
+    impact point ('' where it is).
 
     The flank is read between 0.3 and 0.8 of the radius about the impact point. Where the jet is
     wider than 0.3 of the radius, that window lies under the jet's rain, which builds a flat layer
-    until the cone fills (issue 15: jet 1.5 cm without saltation, 1.0 deg); where the impact point
-    lies closer than 0.8 of the radius to an open table's edge, the window's rays leave the table.
+    until the cone fills (issue 15: jet 1.5 cm without saltation, 1.0 deg); where the stirred jet
+    cells (rules.impact_zone) hold a layer as thick as the pile is high, the apex is that layer,
+    not yet a cone (session 9: a stirred layer of 0.77-0.80 cm on a 0.75 cm pile, 29.4 deg; the same
+    scenes poured 30 s, 35.2-35.4 deg); where the impact point lies closer than 0.8 of the radius to
+    an open table's edge, the window's rays leave the table.
     """
     src, half = scene["source"], scene["lattice"]["size_cm"] / 2
     if src["jet_radius_cm"] >= 0.3 * radius_cm:
         return f"the jet (radius {src['jet_radius_cm']:g} cm) covers the flank window (from {0.3 * radius_cm:.2g} cm)"
+    stirred = _stirred_layer_cm(scene)
+    if stirred >= height_cm:
+        return f"the jet's stirred layer ({stirred:.2g} cm) is as thick as the pile is high ({height_cm:.2g} cm)"
     edge = half - max(abs(src["x_cm"]), abs(src["y_cm"]))
     if scene["boundary"]["kind"] == "bcii" and edge < 0.8 * radius_cm:
         return f"the impact point is {edge:.2g} cm from the table's edge, inside the flank window (to {0.8 * radius_cm:.2g} cm)"
@@ -294,7 +315,7 @@ def _flank(eng, scene, row: dict) -> None:
     R = footprint_radius_cm(static, p.dx_cm)
     row["pile"] = bool(p.boundary != "hele_shaw" and R >= MIN_PILE_CELLS * p.dx_cm and not _filled(eng, scene))
     if row["pile"]:
-        row["no_cone_because"] = no_cone_because(scene, R)
+        row["no_cone_because"] = no_cone_because(scene, R, float(static.max()))
         row["pile"] = not row["no_cone_because"]
     row["flank_lo_deg"], row["flank_hi_deg"] = flank_band_deg(scene)
     if row["pile"]:

@@ -100,7 +100,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "thin_friction": Key(True, bool, "-", "friction of the rolling layer rises from tan(Phi1) towards tan(Phi0) as it thins (mu(h), the inverse of h_stop)"),
         "rest_static": Key(True, bool, "-", "a rolling layer that has come to rest settles on any slope up to Phi0 (static friction), not only below Phi1"),
         "saltation": Key(True, bool, "-", "landing grains bounce off the jet's cells radially outward and fly material.saltation_cm before they can settle (a flight counter), or with rules.impact_zone keep the jet's cells stirred"),
-        "impact_zone": Key(True, bool, "-", "with rules.saltation: the rolling layer on the jet's cells neither settles nor brakes (the falling grains keep it stirred) while it is thinner than what the jet lays in one flight time, F (material.saltation_cm / bounce speed) / (pi source.jet_radius_cm^2), in cm at every cell size; the grains land there with the bounce velocity, radially outward; it has no fast state at any cell size or flux (docs/model.md, 'The saltation rule repaired (session 7)'; refused where what the jet lays in one flight time exceeds 0.8 cm, as under a point jet, or material.saltation_cm exceeds 1.2, where it digs a volcano); false: the flight counter of sessions 1-7, whose fast state the jet's cell count picks"),
+        "impact_zone": Key(True, bool, "-", "with rules.saltation: the rolling layer on the jet's cells neither settles nor brakes (the falling grains keep it stirred) while it is thinner than what the jet lays in one flight time, F (material.saltation_cm / bounce speed) / (pi source.jet_radius_cm^2), in cm at every cell size; the grains land there with the bounce velocity, radially outward; it has no fast state at any cell size or flux (docs/model.md, 'The saltation rule repaired (session 7)'; refused where what the jet lays in one flight time exceeds 0.8 cm, the thickest measured to grow a pile (a point jet's is unbounded)); false: the flight counter of sessions 1-7, whose fast state the jet's cell count picks"),
         "vector_gravity": Key(True, bool, "-", "gravity acts on the layer's velocity as a vector (the 3x3 gradient of h + m): a layer rolling uphill slows down, so a crater's wall can hold moving grains (off: the speed grows with the steepest drop whatever the direction of motion)"),
         "flow_exponent": Key(2, int, "-", "the transport weights are (slope + inertia term)^p: p = 2 concentrates the flow on the steepest path (flow concentration), p = 1 is multiple-flow-direction", 1, 2),
         "erosion_per_s": Key(45.155, float, "1/s", "BCRE exchange rate for moving layers: a layer faster than stop_speed on a bed steeper than Phi1 lifts erosion_per_s * dt * m * (tan s - tan Phi1) / tan Phi1 of its bed per step of dt (at most the excess over Phi1; erosion_per_s * dt at most 1), so a river digs its bed towards Phi1; the default is 0.1 per step of the default time step (2.215 ms); 0: off", 0.0, 1e4),
@@ -458,29 +458,20 @@ def jet_runout_cm(scene: dict) -> float:
 #: 6/5 -> 3.0, 3/2 -> -0.5: below 20 deg the flank comes out 2-3 deg under Phi1).
 #: Below this Courant number the model's piles flatten (session 8; docs/model.md).
 MIN_COURANT = 0.1
-#: The longest saltation the stirred jet cells (rules.impact_zone) were measured to build a pile with.
-MAX_STIRRED_SALTATION_CM = 1.2
 #: The thickest stirred-layer threshold F t / (pi a^2) a pile was measured to grow under (F = 2 at
-#: the defaults, 0.78 cm, on a 12 cm table); a point jet's is unbounded and digs a volcano.
+#: the defaults, 0.78 cm, 34.5 deg; a jet of 0.074 cm, 0.795 cm, 35.2 deg; both 30 s on a 12 cm table);
+#: a point jet's is unbounded: its apex never settles while the funnel pours.
 MAX_STIRRED_LAYER_CM = 0.8
 MIN_REST_ANGLE_DEG = 20.0
 
 
 def _check_stirred_jet(scene: dict) -> None:
-    """Refuse the stirred jet cells (rules.impact_zone) where they were measured to dig a volcano
-    or flatten the pile: a flight longer than MAX_STIRRED_SALTATION_CM, or a threshold h_c = F t /
-    (pi a^2) above MAX_STIRRED_LAYER_CM (a point jet's has no bound; docs/model.md, 'The experiments
-    re-run on generation 8')."""
+    """Refuse the stirred jet cells (rules.impact_zone) where their threshold h_c = F t / (pi a^2), what
+    the jet lays in one flight time, exceeds MAX_STIRRED_LAYER_CM, the thickest a pile was measured to
+    grow under (docs/model.md, 'Stiff scenes on generation 8, re-measured (session 9)')."""
     rules, mat, src, bnd = scene["rules"], scene["material"], scene["source"], scene["boundary"]
     if not (rules["saltation"] and rules["impact_zone"] and mat["saltation_cm"] > 0) or bnd["kind"] == "hele_shaw":
         return
-    instead = "or rules.impact_zone = false (the flight counter)"
-    if mat["saltation_cm"] > MAX_STIRRED_SALTATION_CM:
-        raise SceneError(
-            f"material.saltation_cm = {mat['saltation_cm']:g} is more than {MAX_STIRRED_SALTATION_CM:g} cm: with "
-            f"rules.impact_zone the jet's cells stay stirred for a whole flight's pour, and from about 2.4 cm that keeps "
-            f"the apex from settling (flank 29 deg on a 7 cm table, 3 deg on a 3.2 cm one; 34 deg at 1.2 cm); use "
-            f"material.saltation_cm <= {MAX_STIRRED_SALTATION_CM:g} {instead}.")
     bounce = bounce_speed_cm_s(scene)
     if src["flux_cm3_s"] > 0 and bounce > 0:
         layer = stirred_layer_cm(scene)
@@ -489,9 +480,10 @@ def _check_stirred_jet(scene: dict) -> None:
             raise SceneError(
                 f"with rules.impact_zone the jet's cells stay stirred while their layer is thinner than what the jet "
                 f"lays in one flight time, F t / (pi a^2) = {layer:.3g} cm here (source.jet_radius_cm = "
-                f"{src['jet_radius_cm']:g}), more than the {MAX_STIRRED_LAYER_CM:g} cm a pile was measured to grow under: "
-                f"a point jet's apex never settles and digs a volcano (flank 2-5 deg); use source.jet_radius_cm >= "
-                f"{_round_up(need):g} {instead}.")
+                f"{src['jet_radius_cm']:g}, material.saltation_cm = {mat['saltation_cm']:g}), more than the "
+                f"{MAX_STIRRED_LAYER_CM:g} cm a pile was measured to grow under (a point jet's is unbounded: its apex "
+                f"never settles while the funnel pours); use source.jet_radius_cm >= {_round_up(need):g}, a shorter "
+                f"material.saltation_cm, or rules.impact_zone = false (the flight counter).")
 
 
 def stirred_layer_cm(scene: dict) -> float:
