@@ -127,7 +127,7 @@ def _key_extremes() -> list[tuple]:
         _case("saltation 0", "material.saltation_cm=0"),
         _case("saltation 1e4 cm (refused: stirred jet cells)", "material.saltation_cm=1e4"),
         _case("saltation 1.2 cm", "material.saltation_cm=1.2"),
-        _case("saltation 2.4 cm (a stirred layer of 0.77 cm on a 0.75 cm pile: no cone yet)", "material.saltation_cm=2.4"),
+        _case("saltation 2.4 cm (a stirred layer of 0.77 cm on a 0.67 cm pile: no cone yet)", "material.saltation_cm=2.4"),
         _case("saltation 2.4 cm, 12 cm table", "material.saltation_cm=2.4", pour=30.0, relax=3.0, base=[]),
         _case("saltation 2.6 cm (refused: jet layer)", "material.saltation_cm=2.6"),
         _case("saltation 1e4 cm, flight counter", "material.saltation_cm=1e4", "rules.impact_zone=false"),
@@ -291,7 +291,7 @@ def no_cone_because(scene: dict, radius_cm: float, height_cm: float = math.inf) 
     wider than 0.3 of the radius, that window lies under the jet's rain, which builds a flat layer
     until the cone fills (issue 15: jet 1.5 cm without saltation, 1.0 deg); where the stirred jet
     cells (rules.impact_zone) hold a layer as thick as the pile is high, the apex is that layer,
-    not yet a cone (session 9: a stirred layer of 0.77-0.80 cm on a 0.75 cm pile, 29.4 deg; the same
+    not yet a cone (session 9: a stirred layer of 0.77-0.80 cm on a 0.67 cm pile, 29.4 deg; the same
     scenes poured 30 s, 35.2-35.4 deg); where the impact point lies closer than 0.8 of the radius to
     an open table's edge, the window's rays leave the table.
     """
