@@ -58,8 +58,8 @@ PAPER = {"f_star_cm3_s": 1.0,                       # P5: no stable continuous r
 class Plan:
     """What the experiment runs: fluxes, seeds, the table and how far each pile grows."""
 
-    # F = 0.25 is left out: at the default cell its jet runs in the saltation rule's fast state (3.4 speed-cap
-    # hits a step, the flank flattened; docs/model.md, 'The saltation rule has two states').
+    # F = 0.25 is left out for its cost (2000 s to pour 500 cm^3); three of its piles grown to 6 cm, and five
+    # seeds at F = 0.5 and 2, are in docs/model.md ('The river against the seed, the step and the rounding').
     fluxes: tuple = (0.5, 1.0, 1.5, 2.0)
     seeds: tuple = (3, 4)
     size_cm: float = 22.0
