@@ -305,7 +305,8 @@ def _make_jet(p: Params, ii, jj, ci: float, cj: float, radius_cells: float, alon
 
 def stop_pouring_after(p: Params, steps: int) -> None:
     """Let the funnel of ``p`` pour at most ``steps`` steps (for harnesses that pour, then let the pile
-    rest): the injection and, with rules.impact_zone, the jet's stirring both stop there."""
+    rest): the injection and, with rules.impact_zone, the jet's stirring both stop there. Call it before
+    building the engine, which writes the stirring's end into its fields when it starts."""
     p.pour_steps = min(p.pour_steps, steps)
     if p.stir_until:
         p.stir_until = _stir_until(p.pour_steps)
