@@ -53,16 +53,20 @@ def test_a_case_whose_speed_cap_binds_fails_with_its_sentence():
 def test_no_cone_is_expected_under_a_wide_jet_or_on_the_edge():
     """The flank window (0.3-0.8 of the footprint radius about the impact point) must lie off the jet and on the table."""
     from ca_river.experiments.stability import no_cone_because
+    from ca_river.model.params import make_params
     from ca_river.model.scene import load_scene
 
     def why(*sets, radius=1.2, height=0.75):
-        return no_cone_because(load_scene("bcii", ["lattice.size_cm=3.2", *sets])[0], radius, height)
+        scene = load_scene("bcii", ["lattice.size_cm=3.2", *sets])[0]
+        p = make_params(scene)
+        return no_cone_because(scene, radius, height, p.stir_quanta * p.q_cm)
 
     assert why() == ""
     # the stirred jet cells' threshold (0.77 cm at saltation 2.4) as thick as the pile is high
     assert "as thick as the pile is high" in why("material.saltation_cm=2.4")
     assert why("material.saltation_cm=2.4", height=1.5) == ""
     assert why("material.saltation_cm=2.4", "rules.impact_zone=false") == ""   # the flight counter stirs nothing
+    assert why("material.restitution=0") == ""    # no bounce, no stirred cells: the flank is checked
     assert "covers the flank window" in why("source.jet_radius_cm=1.5")
     assert "from the table's edge" in why("source.x_cm=1.6")
     assert why("source.x_cm=1.6", "boundary.kind=box") == ""     # a closed wall holds the pile: a cone against it

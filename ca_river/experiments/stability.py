@@ -43,7 +43,7 @@ import numpy as np
 
 from ca_river.errors import SceneError
 from ca_river.model.params import INV_DIST, SLOPE_ONE, STENCIL, VEL_ONE, make_params, stop_pouring_after
-from ca_river.model.scene import load_scene, stirred_layer_cm
+from ca_river.model.scene import load_scene
 from ca_river.observe import river
 from ca_river.observe.observables import footprint_radius_cm, impact_centre
 from ca_river.running.io import write_csv
@@ -275,17 +275,10 @@ def _filled(eng, scene) -> bool:
     return p.quanta_to_cm3(eng.counters()[0]) > cone_cm3
 
 
-def _stirred_layer_cm(scene: dict) -> float:
-    """The stirred jet cells' threshold h_c (cm), 0 where the scene has none."""
-    rules = scene["rules"]
-    if not (rules["saltation"] and rules["impact_zone"] and scene["material"]["saltation_cm"] > 0):
-        return 0.0
-    return stirred_layer_cm(scene)
-
-
-def no_cone_because(scene: dict, radius_cm: float, height_cm: float = math.inf) -> str:
+def no_cone_because(scene: dict, radius_cm: float, height_cm: float = math.inf, stirred_cm: float = 0.0) -> str:
     """Why a pile of footprint radius ``radius_cm`` and height ``height_cm`` is not a cone about the
-    impact point ('' where it is).
+    impact point ('' where it is); ``stirred_cm``: the stirred jet cells' threshold the kernels use
+    (``Params.stir_quanta`` in cm, 0 where the jet stirs no cell).
 
     The flank is read between 0.3 and 0.8 of the radius about the impact point. Where the jet is
     wider than 0.3 of the radius, that window lies under the jet's rain, which builds a flat layer
@@ -298,9 +291,8 @@ def no_cone_because(scene: dict, radius_cm: float, height_cm: float = math.inf) 
     src, half = scene["source"], scene["lattice"]["size_cm"] / 2
     if src["jet_radius_cm"] >= 0.3 * radius_cm:
         return f"the jet (radius {src['jet_radius_cm']:g} cm) covers the flank window (from {0.3 * radius_cm:.2g} cm)"
-    stirred = _stirred_layer_cm(scene)
-    if stirred >= height_cm:
-        return f"the jet's stirred layer ({stirred:.2g} cm) is as thick as the pile is high ({height_cm:.2g} cm)"
+    if stirred_cm >= height_cm:
+        return f"the jet's stirred layer ({stirred_cm:.2g} cm) is as thick as the pile is high ({height_cm:.2g} cm)"
     edge = half - max(abs(src["x_cm"]), abs(src["y_cm"]))
     if scene["boundary"]["kind"] == "bcii" and edge < 0.8 * radius_cm:
         return f"the impact point is {edge:.2g} cm from the table's edge, inside the flank window (to {0.8 * radius_cm:.2g} cm)"
@@ -315,7 +307,7 @@ def _flank(eng, scene, row: dict) -> None:
     R = footprint_radius_cm(static, p.dx_cm)
     row["pile"] = bool(p.boundary != "hele_shaw" and R >= MIN_PILE_CELLS * p.dx_cm and not _filled(eng, scene))
     if row["pile"]:
-        row["no_cone_because"] = no_cone_because(scene, R, float(static.max()))
+        row["no_cone_because"] = no_cone_because(scene, R, float(static.max()), p.stir_quanta * p.q_cm)
         row["pile"] = not row["no_cone_because"]
     row["flank_lo_deg"], row["flank_hi_deg"] = flank_band_deg(scene)
     if row["pile"]:
