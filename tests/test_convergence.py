@@ -132,3 +132,5 @@ def test_a_finished_point_is_reused_only_on_this_generation_and_scene(tmp_path):
     write_json(run.summary_path, {"status": "complete", "model_generation": GENERATION})
     other = {**scene, "source": {**scene["source"], "flux_cm3_s": scene["source"]["flux_cm3_s"] * 2}}
     assert not _reusable(run, other)
+    run.scene_path.write_text(dumps_scene(scene).replace("saltation_cm = 0.6", "saltation_cm = 10000.0"))
+    assert not _reusable(run, scene)      # a scene this code refuses: run again, no traceback

@@ -33,6 +33,7 @@ from ca_river.experiments.kinematics import measure_run
 from ca_river.running.runner import run_scene
 from ca_river.model.scene import SCHEMA, load_scene
 from ca_river.model.generation import GENERATION
+from ca_river.errors import SceneError
 
 COLUMNS = ["dx_cm", "dt_s", "wall_s", "steps", "quantity", "value", "error_vs_finest", "error_vs_law"]
 RUN_COLUMNS = ["run", "scene", "dx_cm", "courant", "seed", "dt_s", "steps", "cells", "wall_s", "cpu_s",
@@ -104,7 +105,12 @@ def _reusable(run: RunDir, scene: dict) -> bool:
     """Whether ``run`` finished the same scene values (its comments and layout aside) on this generation."""
     if run.scene_text() is None or run.status() != "complete":
         return False
-    return run.summary().get("model_generation") == GENERATION and run.scene() == scene
+    if run.summary().get("model_generation") != GENERATION:
+        return False
+    try:
+        return run.scene() == scene
+    except SceneError:          # a scene this code refuses (written by an older one): run the point again
+        return False
 
 
 def run_point(point: Point, out: Path, scenes: dict | None = None, threads: int | None = 1) -> tuple[dict, Path]:
