@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 #: The generation of the rules in this code.
-GENERATION = 8
+GENERATION = 9
 
 #: What each generation changed (a folder without a record is from generation 7 or older).
 HISTORY = {
@@ -32,6 +32,8 @@ HISTORY = {
     8: "session 8: the stirred jet cells (rules.impact_zone) by default; the erosion's lift rounded "
        "stochastically; velocities rounded to the nearest unit; the heading and failure at a rate per "
        "second (rules.heading_time_s, rules.failure_time_s)",
+    9: "session 10: half the erosion rate (rules.erosion_per_s 22.58 /s, 0.05 per default step), which "
+       "made the river scene steady in 5 seeds of 7 and opened the continuous window on grown piles",
 }
 
 #: The folder file that records an experiment's generation.
@@ -42,7 +44,7 @@ RECORD = "model_generation.json"
 FINGERPRINT_SCENE = ("bcii", ("lattice.size_cm=3", "run.seed=2"), 1500)
 
 #: sha256 (first 16 hex digits) of the fingerprint scene's static, mobile and velocity fields.
-FINGERPRINT = "50ef734b2a8df316"
+FINGERPRINT = "25a550a1769eaffa"
 
 
 def state_fingerprint(state: dict) -> str:

@@ -171,8 +171,8 @@ def erosion_q16(rate_per_s: float, dt_s: float) -> int:
 
     Examples
     --------
-    >>> erosion_q16(45.155, 0.5 * 0.1 / 22.5757), erosion_q16(1e4, 0.01)   # the default step; a clipped one
-    (6554, 65536)
+    >>> erosion_q16(22.58, 0.5 * 0.1 / 22.5757), erosion_q16(1e4, 0.01)   # the default step; a clipped one
+    (3277, 65536)
     """
     return round(min(rate_per_s * dt_s, 1.0) * 65536)
 
