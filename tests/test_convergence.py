@@ -134,3 +134,33 @@ def test_a_finished_point_is_reused_only_on_this_generation_and_scene(tmp_path):
     assert not _reusable(run, other)
     run.scene_path.write_text(dumps_scene(scene).replace("saltation_cm = 0.6", "saltation_cm = 10000.0"))
     assert not _reusable(run, scene)      # a scene this code refuses: run again, no traceback
+
+
+def _rows(quantity, errors):
+    return [{"quantity": quantity, "dx_cm": dx, "courant": 0.5, "error_vs_finest": e, "error_vs_law": e + 1.0}
+            for dx, e in errors.items()]
+
+
+def test_an_order_is_read_only_where_the_errors_stand_above_the_seed_scatter():
+    from ca_river.experiments.convergence import order_table
+    # second order, errors far above the scatter; the same slope but buried in the scatter
+    clean = _rows("a", {0.4: 0.16, 0.2: 0.04, 0.1: 0.01, 0.05: 0.0})
+    noisy = _rows("b", {0.4: 0.16, 0.2: 0.04, 0.1: 0.01, 0.05: 0.0})
+    lone = _rows("c", {0.2: 0.3, 0.05: 0.0})
+    scatter = [{"quantity": "a", "scatter": 0.001}, {"quantity": "b", "scatter": 0.5}]
+    got = {r["quantity"]: r for r in order_table(clean + noisy + lone, scatter)}
+    assert got["a"]["order_vs_finest"] == pytest.approx(2.0)
+    assert got["a"]["statement"].startswith("order 2.00")
+    assert got["b"]["order_vs_finest"] == pytest.approx(2.0)   # the fit alone would say second order
+    assert got["b"]["statement"].startswith("no order: the errors lie within")
+    assert got["c"]["statement"].startswith("no order: fewer than two")
+    assert got["a"]["largest_error_vs_finest"] == pytest.approx(0.16)
+
+
+def test_orders_csv_says_for_every_quantity_whether_it_has_an_order(tiny):
+    out, result = tiny
+    with open(out / "orders.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["quantity"] for r in rows} == {r["quantity"] for r in result["rows"]}
+    for r in rows:   # two cell sizes give one coarse error: no slope to fit
+        assert r["statement"].startswith(("no order", "exact")), r

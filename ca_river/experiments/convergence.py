@@ -40,6 +40,11 @@ RUN_COLUMNS = ["run", "scene", "dx_cm", "courant", "seed", "dt_s", "steps", "cel
                "mass_residual_cm3", "speed_cap_hits", "speed_cap_hits_per_step", "max_static_slope_deg",
                "slope_violations"]
 SCATTER_COLUMNS = ["quantity", "dx_cm", "seed_a", "seed_b", "value_a", "value_b", "scatter"]
+ORDER_COLUMNS = ["quantity", "order_vs_finest", "order_vs_law", "largest_error_vs_finest", "seed_scatter",
+                 "statement"]
+#: An order is read only where the largest error against the finest run exceeds this many times the
+#: seed-to-seed scatter: below it the slope of log |error| against log dx is a fit to noise.
+ORDER_ABOVE_SCATTER = 2.0
 
 #: The reference scenes: (scene file or built-in name, --set overrides).
 SCENES = {
@@ -221,6 +226,49 @@ def orders(rows: list[dict]) -> dict:
     return out
 
 
+def order_statement(order: float, largest_error: float, scatter: float | None) -> str:
+    """Whether a quantity's observed order means anything, in one phrase.
+
+    Examples
+    --------
+    >>> order_statement(2.0, 0.04, 0.001)
+    'order 2.00 (errors above the seed scatter)'
+    >>> order_statement(1.0, 0.9, 1.6)
+    'no order: the errors lie within 2x the seed scatter (1.6)'
+    >>> order_statement(float("nan"), float("nan"), None)
+    'no order: fewer than two coarser runs with a finite error'
+    >>> order_statement(float("nan"), 0.0, 0.0)                # the mass residual: always 0
+    'exact at every cell size (no error to converge)'
+    """
+    if largest_error == 0.0:
+        return "exact at every cell size (no error to converge)"
+    if not (math.isfinite(order) and math.isfinite(largest_error)):
+        return "no order: fewer than two coarser runs with a finite error"
+    if scatter is not None and math.isfinite(scatter) and largest_error <= ORDER_ABOVE_SCATTER * scatter:
+        return f"no order: the errors lie within {ORDER_ABOVE_SCATTER:g}x the seed scatter ({scatter:.3g})"
+    return f"order {order:.2f} (errors above the seed scatter)" if scatter is not None else \
+        f"order {order:.2f} (no second seed to compare with)"
+
+
+def order_table(rows: list[dict], scatter: list[dict]) -> list[dict]:
+    """The rows of ``orders.csv``: each quantity's observed orders, and whether they can be read.
+
+    The largest |error against the finest run| over the coarser cells at the default Courant
+    number is set against the seed-to-seed scatter of the same quantity (:func:`seed_scatter`).
+    """
+    by_quantity = {s["quantity"]: s["scatter"] for s in scatter}
+    out = []
+    for q, order in orders(rows).items():
+        sel = [r for r in rows if r["quantity"] == q and r["courant"] == DEFAULT_COURANT]
+        finest_dx = min(r["dx_cm"] for r in sel)
+        errors = [abs(r["error_vs_finest"]) for r in sel if r["dx_cm"] > finest_dx and math.isfinite(r["error_vs_finest"])]
+        largest = max(errors) if errors else math.nan
+        out.append({"quantity": q, "order_vs_finest": order["vs_finest"], "order_vs_law": order["vs_law"],
+                    "largest_error_vs_finest": largest, "seed_scatter": by_quantity.get(q, math.nan),
+                    "statement": order_statement(order["vs_finest"], largest, by_quantity.get(q))})
+    return out
+
+
 def seed_scatter(results: list[dict]) -> list[dict]:
     """Each quantity's difference between a second-seed run and the own-seed run at the same settings."""
     own = {(r["point"].scene, r["point"].dx_cm, r["point"].courant): r for r in results if r["point"].seed is None}
@@ -295,9 +343,10 @@ def plot(rows: list[dict], out: Path, clock: str = "cpu_s", scatter: list[dict] 
 
 def run_convergence(out: Path, points: list[Point] | None = None, scenes: dict | None = None,
                     threads: int | None = 1, progress=print) -> dict:
-    """Run every point, write ``convergence.csv``, ``seed_scatter.csv`` and the plot into ``out``.
+    """Run every point, write ``convergence.csv``, ``runs.csv``, ``seed_scatter.csv``, ``orders.csv``
+    and the plot into ``out``.
 
-    Returns ``{"rows", "orders", "scatter", "results"}``.
+    Returns ``{"rows", "orders", "order_rows", "scatter", "results"}``.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -318,19 +367,23 @@ def run_convergence(out: Path, points: list[Point] | None = None, scenes: dict |
     write_csv(out / "runs.csv", RUN_COLUMNS, [run_row(res) for res in results])
     scatter = seed_scatter(results)
     write_csv(out / "seed_scatter.csv", SCATTER_COLUMNS, scatter)
+    order_rows = order_table(rows, scatter)
+    write_csv(out / "orders.csv", ORDER_COLUMNS, order_rows)
     plot(rows, out, scatter=scatter)
-    return {"rows": rows, "orders": orders(rows), "scatter": scatter, "results": results}
+    return {"rows": rows, "orders": orders(rows), "order_rows": order_rows, "scatter": scatter, "results": results}
 
 
 def report(result: dict) -> str:
     """The experiment as text: each quantity's values and errors by run, its observed orders,
     and the seed-to-seed scatter its errors are to be read against."""
     rows, scatter = result["rows"], {s["quantity"]: s for s in result["scatter"]}
+    statements = {o["quantity"]: o["statement"] for o in result.get("order_rows", [])}
     lines = []
     for q, order in result["orders"].items():
         sc = scatter.get(q)
         lines.append(f"{q}: order vs finest {order['vs_finest']:.2f}, vs law {order['vs_law']:.2f}"
-                     + (f"; seed scatter {sc['scatter']:.3g} at dx {sc['dx_cm']:g}" if sc else ""))
+                     + (f"; seed scatter {sc['scatter']:.3g} at dx {sc['dx_cm']:g}" if sc else "")
+                     + (f": {statements[q]}" if q in statements else ""))
         for r in sorted((r for r in rows if r["quantity"] == q), key=lambda r: (-r["dx_cm"], -r["courant"])):
             lines.append(f"  dx {r['dx_cm']:<6g} courant {r['courant']:<5g} dt {r['dt_s'] * 1e3:6.3f} ms "
                          f"wall {r['wall_s']:7.1f} s cpu {r['cpu_s']:7.1f} s  value {r['value']:10.4g}  vs finest {r['error_vs_finest']:+10.3g}"
