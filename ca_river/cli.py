@@ -57,8 +57,9 @@ EXPERIMENT_HELP = {
                       "ca-river experiment phase-diagram --fast",
                       ("fast", "executor", "workers")),
     "convergence": ("Error against run time: a pile and the river at several cell sizes and time steps; an "
-                    "order per quantity where its error falls (convergence.csv, error_vs_runtime.png).",
-                    "Running time: about 25 minutes on 2 cores; --fast: the pile only at three cell sizes, a few "
+                    "order per quantity, read only where its errors stand above the seed scatter (convergence.csv, orders.csv, "
+                    "error_vs_runtime.png).",
+                    "Running time: about 20 minutes on one core (finished runs in --out are reused); --fast: the pile only at three cell sizes, a few "
                     "minutes.",
                     "ca-river experiment convergence --fast",
                     ("fast", "threads")),
