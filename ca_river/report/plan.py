@@ -91,11 +91,11 @@ def plans(fast: bool) -> list[ExperimentPlan]:
     out = [
         ExperimentPlan("kinematics", "kinematics", "kinematics.csv",
                        ("--fluxes", join(kin_f), "--seeds", join(kin_s), "--duration", f"{kin_t:g}"), kin_points,
-                       "about 4 minutes" if fast else "about 25 minutes on 2 cores (7 piles of 300 s)"),
+                       "about 4 minutes" if fast else "about 15 minutes on 2 cores (7 piles of 300 s)"),
         ExperimentPlan("phase-diagram", "phase_diagram", "phase_diagram.csv", ("--fast",) if fast else (),
                        _grid(flux_cm3_s=pd.fluxes, seed=pd.seeds),
                        "about a minute" if fast else
-                       "about 50 minutes on 2 cores (8 piles of 500 cm^3, 7-15 minutes each on one core)"),
+                       "about 40 minutes on 2 cores (8 piles of 500 cm^3, 5-13 minutes each on one core)"),
         ExperimentPlan("hele-shaw", "hele_shaw", "hele_shaw.csv",
                        ("--fast", "--duration", "60") * fast +   # 60 s: the 20 s of --fast show no transition
                        ("--fluxes", join(hs_f), "--gaps", join(hs_w), "--seeds", join(hs_s)),
@@ -105,7 +105,7 @@ def plans(fast: bool) -> list[ExperimentPlan]:
     if not fast:   # the convergence runs take 25 minutes, the two-size heaps 10: the full report only
         out.append(ExperimentPlan("convergence", "convergence", "runs.csv", (),
                                   tuple({"run": p.name} for p in convergence.plan(fast=False)),
-                                  "about 25 minutes on 2 cores"))
+                                  "about 20 minutes on one core"))
         out.append(ExperimentPlan("segregation", "segregation", "segregation.csv",
                                   ("--shares", "0.15,0.3,0.5", "--seeds", "1,2"),
                                   _grid(coarse_share=(0.0, 0.15, 0.3, 0.5), seed=(1, 2)),
