@@ -102,7 +102,7 @@ def plans(fast: bool) -> list[ExperimentPlan]:
                        _grid(gap_cm=hs_w, flux_cm3_s=hs_f, seed=hs_s),
                        "about a minute" if fast else "about 15 minutes on 2 cores"),
     ]
-    if not fast:   # the convergence runs take 25 minutes, the two-size heaps 10: the full report only
+    if not fast:   # the convergence runs take 20 minutes, the two-size heaps 3-10: the full report only
         out.append(ExperimentPlan("convergence", "convergence", "runs.csv", (),
                                   tuple({"run": p.name} for p in convergence.plan(fast=False)),
                                   "about 20 minutes on one core"))
