@@ -213,14 +213,19 @@ def observed_order(dx, err) -> float:
     return float(np.polyfit(np.log(dx[ok]), np.log(err[ok]), 1)[0])
 
 
+def _cell_series(rows: list[dict], quantity: str) -> tuple[list[dict], list[dict]]:
+    """A quantity's rows at the default Courant number, all and without the finest cell."""
+    sel = [r for r in rows if r["quantity"] == quantity and r["courant"] == DEFAULT_COURANT]
+    finest_dx = min(r["dx_cm"] for r in sel)
+    return sel, [r for r in sel if r["dx_cm"] > finest_dx]
+
+
 def orders(rows: list[dict]) -> dict:
     """Observed order per quantity, against the finest run and against the law, over the cell
     sizes run at the default Courant number (the finest run itself left out)."""
     out = {}
     for q in dict.fromkeys(r["quantity"] for r in rows):
-        sel = [r for r in rows if r["quantity"] == q and r["courant"] == DEFAULT_COURANT]
-        finest_dx = min(r["dx_cm"] for r in sel)
-        coarse = [r for r in sel if r["dx_cm"] > finest_dx]
+        sel, coarse = _cell_series(rows, q)
         out[q] = {"vs_finest": observed_order([r["dx_cm"] for r in coarse], [r["error_vs_finest"] for r in coarse]),
                   "vs_law": observed_order([r["dx_cm"] for r in sel], [r["error_vs_law"] for r in sel])}
     return out
@@ -244,24 +249,24 @@ def order_statement(order: float, largest_error: float, scatter: float | None) -
         return "exact at every cell size (no error to converge)"
     if not (math.isfinite(order) and math.isfinite(largest_error)):
         return "no order: fewer than two coarser runs with a finite error"
-    if scatter is not None and math.isfinite(scatter) and largest_error <= ORDER_ABOVE_SCATTER * scatter:
+    if scatter is None or not math.isfinite(scatter):
+        return f"order {order:.2f} (no second seed to compare with)"
+    if largest_error <= ORDER_ABOVE_SCATTER * scatter:
         return f"no order: the errors lie within {ORDER_ABOVE_SCATTER:g}x the seed scatter ({scatter:.3g})"
-    return f"order {order:.2f} (errors above the seed scatter)" if scatter is not None else \
-        f"order {order:.2f} (no second seed to compare with)"
+    return f"order {order:.2f} (errors above the seed scatter)"
 
 
-def order_table(rows: list[dict], scatter: list[dict]) -> list[dict]:
+def order_table(rows: list[dict], scatter: list[dict], observed: dict | None = None) -> list[dict]:
     """The rows of ``orders.csv``: each quantity's observed orders, and whether they can be read.
 
     The largest |error against the finest run| over the coarser cells at the default Courant
     number is set against the seed-to-seed scatter of the same quantity (:func:`seed_scatter`).
+    ``observed``: :func:`orders` of ``rows`` where the caller has it already.
     """
     by_quantity = {s["quantity"]: s["scatter"] for s in scatter}
     out = []
-    for q, order in orders(rows).items():
-        sel = [r for r in rows if r["quantity"] == q and r["courant"] == DEFAULT_COURANT]
-        finest_dx = min(r["dx_cm"] for r in sel)
-        errors = [abs(r["error_vs_finest"]) for r in sel if r["dx_cm"] > finest_dx and math.isfinite(r["error_vs_finest"])]
+    for q, order in (observed or orders(rows)).items():
+        errors = [abs(r["error_vs_finest"]) for r in _cell_series(rows, q)[1] if math.isfinite(r["error_vs_finest"])]
         largest = max(errors) if errors else math.nan
         out.append({"quantity": q, "order_vs_finest": order["vs_finest"], "order_vs_law": order["vs_law"],
                     "largest_error_vs_finest": largest, "seed_scatter": by_quantity.get(q, math.nan),
@@ -367,10 +372,11 @@ def run_convergence(out: Path, points: list[Point] | None = None, scenes: dict |
     write_csv(out / "runs.csv", RUN_COLUMNS, [run_row(res) for res in results])
     scatter = seed_scatter(results)
     write_csv(out / "seed_scatter.csv", SCATTER_COLUMNS, scatter)
-    order_rows = order_table(rows, scatter)
+    observed = orders(rows)
+    order_rows = order_table(rows, scatter, observed)
     write_csv(out / "orders.csv", ORDER_COLUMNS, order_rows)
     plot(rows, out, scatter=scatter)
-    return {"rows": rows, "orders": orders(rows), "order_rows": order_rows, "scatter": scatter, "results": results}
+    return {"rows": rows, "orders": observed, "order_rows": order_rows, "scatter": scatter, "results": results}
 
 
 def report(result: dict) -> str:
