@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 #: The generation of the rules in this code.
-GENERATION = 9
+GENERATION = 10
 
 #: What each generation changed (a folder without a record is from generation 7 or older).
 HISTORY = {
@@ -34,6 +34,10 @@ HISTORY = {
        "second (rules.heading_time_s, rules.failure_time_s)",
     9: "session 10: half the erosion rate (rules.erosion_per_s 22.58 /s, 0.05 per default step), which "
        "made the river scene steady in 5 seeds of 7 and opened the continuous window on grown piles",
+    10: "session 11: rate-limited deposition of thick, sideways-confined ponds (rules.deposition_per_s "
+        "13.545 /s, 0.03 per default step, a constant rate, rules.deposition_confined with "
+        "deposition_side_cm 0.008), which made x_ci grow as F^1.06 in the strip and widened the "
+        "continuous window on the phase diagram's piles",
 }
 
 #: The folder file that records an experiment's generation.
@@ -44,7 +48,7 @@ RECORD = "model_generation.json"
 FINGERPRINT_SCENE = ("bcii", ("lattice.size_cm=3", "run.seed=2"), 1500)
 
 #: sha256 (first 16 hex digits) of the fingerprint scene's static, mobile and velocity fields.
-FINGERPRINT = "25a550a1769eaffa"
+FINGERPRINT = "b0897575ee6e6775"
 
 
 def state_fingerprint(state: dict) -> str:

@@ -1,4 +1,4 @@
-"""Rate-limited deposition of a thick pond (issue 14, a research term): the BCRE exchange below Phi1.
+"""Rate-limited deposition of a thick pond (generation 10, issue 14): the BCRE exchange below Phi1.
 
 A slow, landed, moving layer thicker than ``rules.thick_cm`` whose free surface s is below
 tan Phi1 (the pond clause of :mod:`~.settling`, the only clause that settles a thick layer
@@ -14,8 +14,8 @@ leaves only the floor of one quantum a step (a 200-quantum layer takes 200 steps
 settle) for any gamma up to about 0.15.
 
 With ``rules.deposition_confined`` the rate applies only to a layer confined sideways:
-both neighbours across its main axis of motion (j -+ 1 when |v_x| >= |v_y|, else i -+ 1)
-are walls or have a free surface no lower than its own less ``rules.deposition_side_cm``
+both neighbours across its main axis of motion (j -+ 1 when |v_x| > |v_y|, i -+ 1 when
+|v_x| < |v_y|, either pair where neither leads, so the rule has no handedness) are walls or have a free surface no lower than its own less ``rules.deposition_side_cm``
 (a Hele-Shaw gap, a river's channel); elsewhere the pond settles as without the term. Why:
 on the pile the same slow, thick layer the rate carries down the strip sits on the cone's
 top and, not settling, spreads on every side (docs/model.md, "deposition on the pile").
@@ -29,8 +29,8 @@ whole column settles in one step; the kink this leaves makes the cell above sett
 next step, so a stop-up front climbs at 15-30 cm/s at every heap length (session 5,
 docs/model.md). With a rate, a stream crosses shallow dips and a kink climbs at a speed
 set by the exchange (the BCRE and Boutreux-de Gennes kink). A layer at rest (v = 0) and
-thin layers settle as before. Without ``rules.deposition_per_s`` (0, the default) nothing
-of it is compiled.
+thin layers settle as before. With ``rules.deposition_per_s`` = 0 (an ablation) nothing of
+it is compiled.
 """
 
 
@@ -51,12 +51,21 @@ def ti_side_high(eng: ti.template(), i, j, zc):
 
 @ti.func
 def ti_confined(eng: ti.template(), i, j):
-    """Whether the layer of cell (i, j) is confined across its main axis of motion."""
+    """Whether the layer of cell (i, j) is confined across its main axis of motion.
+
+    Where neither axis leads (|vx| = |vy|), either axis's pair of sides confines it, so the
+    rule has no handedness on the lattice.
+    """
     zc = ti.i64(eng.static[i, j]) + ti.i64(eng.mobile[i, j])
-    di, dj = 0, 1
-    if ti.abs(eng.vel_x[i, j]) < ti.abs(eng.vel_y[i, j]):
-        di, dj = 1, 0
-    return ti_side_high(eng, i - di, j - dj, zc) and ti_side_high(eng, i + di, j + dj, zc)
+    ax, ay = ti.abs(eng.vel_x[i, j]), ti.abs(eng.vel_y[i, j])
+    across_j = ti_side_high(eng, i, j - 1, zc) and ti_side_high(eng, i, j + 1, zc)
+    across_i = ti_side_high(eng, i - 1, j, zc) and ti_side_high(eng, i + 1, j, zc)
+    result = across_j or across_i
+    if ax > ay:
+        result = across_j
+    elif ax < ay:
+        result = across_i
+    return result
 
 
 @ti.func
@@ -87,6 +96,7 @@ def side_high(masks, p, z, di, dj):
 def confined(masks, p, h, m, vel_x, vel_y):
     """:func:`ti_confined` for every cell."""
     z = h + m
-    along_i = np.abs(vel_x) >= np.abs(vel_y)
-    return np.where(along_i, side_high(masks, p, z, 0, -1) & side_high(masks, p, z, 0, 1),
-                    side_high(masks, p, z, -1, 0) & side_high(masks, p, z, 1, 0))
+    across_j = side_high(masks, p, z, 0, -1) & side_high(masks, p, z, 0, 1)
+    across_i = side_high(masks, p, z, -1, 0) & side_high(masks, p, z, 1, 0)
+    ax, ay = np.abs(vel_x), np.abs(vel_y)
+    return np.where(ax > ay, across_j, np.where(ax < ay, across_i, across_j | across_i))
