@@ -23,6 +23,9 @@ BAD_SETS = [
     (["rules.preset=nothing_here"], "rules.preset"),
     (["lattice.size_cm=4000", "lattice.dx_cm=0.01"], "lattice"),   # 400000^2 cells
     (["noequals"], "KEY=VALUE"),
+    # generation 10: the pond deposition rate without the thin layer's friction flattened a pile to 27 deg
+    (["rules.thin_friction=false"], "rules.deposition_per_s"),
+    (["material.h_stop_cm=0"], "rules.deposition_per_s"),
 ]
 
 
@@ -32,6 +35,11 @@ def test_bad_values_are_refused_with_one_sentence(sets, named):
         load_scene("bcii", sets)
     msg = str(err.value)
     assert named in msg and msg.endswith(".") and "\n" not in msg
+
+
+def test_the_thin_layer_friction_ablation_runs_without_the_pond_deposition():
+    scene, _ = load_scene("bcii", ["rules.thin_friction=false", "rules.deposition_per_s=0"])
+    assert not scene["rules"]["thin_friction"]
 
 
 def test_equal_angles_are_the_no_hysteresis_limit_and_allowed():

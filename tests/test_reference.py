@@ -31,7 +31,7 @@ SCENES = {
     "bcii_courant_quarter": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "numerics.courant=0.25"],
     "bci_floor_rounding": BASE + ["boundary.kind=bci", "boundary.radius_cm=1", "rules.random=false"],
     "box_bare": BASE + ["boundary.kind=box", "rules.directional=false", "rules.thin_friction=false",
-                        "rules.rest_static=false"],
+                        "rules.rest_static=false", "rules.deposition_per_s=0"],
     **{f"preset_{name}": BASE + [f"rules.preset={name}"] for name in data.names("rules")},
     "no_river_terms": BASE + ["rules.vector_gravity=false", "rules.flow_exponent=1", "rules.thick_cm=0",
                               "rules.erosion_per_s=0"],

@@ -291,6 +291,7 @@ def _check_consistency(scene: dict) -> None:
             f"material.stop_angle_deg = {mat['stop_angle_deg']:g} is above material.rest_angle_deg = "
             f"{mat['rest_angle_deg']:g}: the stop angle Phi1 must not exceed the rest angle Phi0.")
     _check_grains(scene)
+    _check_deposition(scene)
     cells_side, across = lattice_shape(scene)
     if cells_side < 8:
         raise SceneError(f"lattice.size_cm / lattice.dx_cm gives {cells_side} cells a side; at least 8 are needed.")
@@ -336,6 +337,22 @@ def _check_consistency(scene: dict) -> None:
     if not hele_shaw and (abs(src["x_cm"]) > half or abs(src["y_cm"]) > half):
         raise SceneError(f"the impact point ({src['x_cm']:g}, {src['y_cm']:g}) cm lies off the lattice (half-size {half:g} cm).")
     _check_resolvable(scene)
+
+
+def _check_deposition(scene: dict) -> None:
+    """Refuse the pond deposition rate without the thin layer's friction, where it was measured to flatten
+    a pile (docs/model.md, 'Generation 10'): a pond that keeps rolling at tan Phi1 travels down the flank
+    as it deposits, and the stability table's 3.2 cm pile came out at 27.0 deg (Phi1 = 33, Phi0 = 36.5)."""
+    rules, mat = scene["rules"], scene["material"]
+    if rules["deposition_per_s"] <= 0:
+        return
+    without = [text for text, off in (("rules.thin_friction = false", not rules["thin_friction"]),
+                                      ("material.h_stop_cm = 0", mat["h_stop_cm"] <= 0)) if off]
+    if without:
+        raise SceneError(
+            f"rules.deposition_per_s = {rules['deposition_per_s']:g} with {' and '.join(without)} was measured to "
+            f"flatten a pile to 27 deg (a pond rolling at tan Phi1 travels down the flank as it deposits); "
+            f"set rules.deposition_per_s = 0 too (generation 9's rules), or keep the thin layer's friction.")
 
 
 def _check_grains(scene: dict) -> None:
