@@ -52,7 +52,7 @@ EXPERIMENT_HELP = {
     "phase-diagram": ("The regime map: piles grown at several fluxes through the continuous and intermittent "
                       "regimes; r1, r2, r3 per flux (phase_diagram.csv, phase_diagram.png).",
                       "Running time: the full plan (F = 0.5, 1, 1.5, 2 cm^3/s x seeds 3, 4, each pile grown to "
-                      "500 cm^3, r = 8.6 cm, on a 22 cm table) took 36 minutes on 2 cores in session 10 (its piles "
+                      "500 cm^3, r = 8.6 cm, on a 22 cm table) took 33 minutes on 2 cores in session 11 (its piles "
                       "5-13 minutes each on one core, docs/model.md); --fast: 3 cm piles of 4 s, about a minute.",
                       "ca-river experiment phase-diagram --fast",
                       ("fast", "executor", "workers")),
