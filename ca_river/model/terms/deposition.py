@@ -15,7 +15,8 @@ settle) for any gamma up to about 0.15.
 
 With ``rules.deposition_confined`` the rate applies only to a layer confined sideways:
 both neighbours across its main axis of motion (j -+ 1 when |v_x| > |v_y|, i -+ 1 when
-|v_x| < |v_y|, either pair where neither leads, so the rule has no handedness) are walls or have a free surface no lower than its own less ``rules.deposition_side_cm``
+|v_x| < |v_y|, either pair where neither leads, so the rule has no handedness) are walls
+or have a free surface no lower than its own less ``rules.deposition_side_cm``
 (a Hele-Shaw gap, a river's channel); elsewhere the pond settles as without the term. Why:
 on the pile the same slow, thick layer the rate carries down the strip sits on the cone's
 top and, not settling, spreads on every side (docs/model.md, "deposition on the pile").
