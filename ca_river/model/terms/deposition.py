@@ -59,14 +59,12 @@ def ti_confined(eng: ti.template(), i, j):
     """
     zc = ti.i64(eng.static[i, j]) + ti.i64(eng.mobile[i, j])
     ax, ay = ti.abs(eng.vel_x[i, j]), ti.abs(eng.vel_y[i, j])
-    across_j = ti_side_high(eng, i, j - 1, zc) and ti_side_high(eng, i, j + 1, zc)
-    across_i = ti_side_high(eng, i - 1, j, zc) and ti_side_high(eng, i + 1, j, zc)
-    result = across_j or across_i
-    if ax > ay:
-        result = across_j
-    elif ax < ay:
-        result = across_i
-    return result
+    confined = False
+    if ax >= ay:   # moving along i (or neither axis leads): the sides across j
+        confined = ti_side_high(eng, i, j - 1, zc) and ti_side_high(eng, i, j + 1, zc)
+    if ax <= ay and not confined:   # along j (or neither leads and j's sides did not confine)
+        confined = ti_side_high(eng, i - 1, j, zc) and ti_side_high(eng, i + 1, j, zc)
+    return confined
 
 
 @ti.func
