@@ -75,7 +75,7 @@ import numpy as np
 from ca_river.observe import regimes
 from ca_river.observe.regimes import STEP_CM, WINDOW_CM, regime_profile, share_radii
 from ca_river.observe.observables import footprint_radius_cm
-from ca_river.observe.river import turns_after_onset
+from ca_river.observe.river import river_motion_deg, turns_after_onset
 from ca_river.running.rundir import RunDir
 
 _ROLLING_PATH = Path(__file__).resolve().parent / "pile_rolling.py"
@@ -171,6 +171,7 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
     lab = np.asarray(labels)
     flowing = np.nan_to_num(np.asarray(ts["foot_flux_cm3"], float)) > FLOW_THRESHOLD_CM3
     az, omega = np.asarray(ts["river_azimuth_deg"], float), np.asarray(ts["omega_rad_s"], float)
+    motion = river_motion_deg(t, az)   # the river's own turning: switches to another stream left out
     share = np.asarray(ts["river_share"], float)
     events = front_events(t, ts["front_radius_cm"], speeds, r, dx_cm)
     spells = quiet_spells(t, flowing)
@@ -197,8 +198,8 @@ def series_rows(ts: dict, labels: list[str], speeds: np.ndarray, edges, settled,
                "front_speed": float(np.median([e["speed_cm_s"] for e in ev])) if ev else math.nan,
                "front_climb_max": max((e["climb_share"] for e in ev), default=math.nan),
                "river_share": float(np.nanmedian(share[sel])) if np.isfinite(share[sel]).any() else math.nan,
-               "consistency": pile_rolling.direction_consistency(az[sel]),
-               "turns": net_turns(az[sel]),
+               "consistency": pile_rolling.direction_consistency(motion[sel]),
+               "turns": net_turns(motion[sel]),
                "omega": float(np.nanmedian(omega[sel])) if np.isfinite(omega[sel]).any() else math.nan,
                "omega_ratio": (float(np.nanmedian(np.abs(omega[sel]) / omega_law(r[sel])))
                                if omega_law is not None and np.isfinite(omega[sel]).any() else math.nan)}

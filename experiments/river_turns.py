@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import numpy as np
 
-from ca_river.observe.river import turns_after_onset
+from ca_river.observe.river import river_motion_deg, turns_after_onset
 from ca_river.running.rundir import RunDir
 
 
@@ -54,7 +54,8 @@ def main(argv=None) -> None:
             print(f"{path}  no continuous stretch")
             continue
         k = river["onset_index"]
-        one_way = longest_one_way(np.asarray(ts["time_s"], float)[k:], np.asarray(ts["river_azimuth_deg"], float)[k:])
+        t = np.asarray(ts["time_s"], float)
+        one_way = longest_one_way(t[k:], river_motion_deg(t, ts["river_azimuth_deg"])[k:])
         net = river["signed_turns_after_onset"]
         print(f"{path}  {river['onset_time_s']:.1f}  {river['onset_radius_cm']:.2f}  {net:+.2f}  {one_way:+.2f}  "
               f"{float(ts['radius_cm'][-1]):.2f}")

@@ -63,7 +63,10 @@ def _turns(samples, p, reflect: bool = False) -> tuple[float, float]:
         az = river.river_azimuth_deg(profile)
         tracker.update(t, az)
         shares.append(river.river_share(profile, az))
-    return tracker.revolutions, float(np.nanmedian(shares))
+    # the unwrapped azimuth, switches included: on this small, early heap the outlet jumps by
+    # 60-100 degrees between samples, and a switch (river.is_switch) read from bins that are not
+    # mirror images may fall on one side of the threshold in a run and on the other in its mirror
+    return (tracker.unwrapped_deg - tracker.first_deg) / 360.0, float(np.nanmedian(shares))
 
 
 def test_the_helicoid_gives_one_outlet_and_its_mirror_the_mirrored_river():

@@ -9,8 +9,8 @@ import pytest
 from ca_river.observe.observables import footprint_radius_cm
 from ca_river.observe.river import (RiverTracker, bin_centres_deg, crater_crest, foot_flux_by_azimuth,
                             footprint_radius_by_azimuth, frame_angles_deg, height_by_azimuth,
-                            height_step, helicoid_jump, river_azimuth_deg, river_frame, river_share,
-                            slope_by_azimuth, theta_c_deg)
+                            height_step, helicoid_jump, river_azimuth_deg, river_frame, river_motion_deg,
+                            river_share, slope_by_azimuth, theta_c_deg, turns_after_onset)
 
 DX = 0.05                      # cm per cell
 N = 161                        # 8 cm of lattice
@@ -189,6 +189,29 @@ def test_tracker_edge_cases():
         tr.update(4.0, 0.0)
     with pytest.raises(ValueError):
         RiverTracker(window_s=0.0)
+
+
+@pytest.mark.parametrize("drift_deg, other_deg", [(4.0, 178.0), (-3.0, 183.0), (2.5, 120.0)])
+def test_switches_to_a_second_stream_add_no_turns(drift_deg, other_deg):
+    # a river drifting drift_deg per 0.5-s sample; every 7th sample the foot's largest flow is a
+    # second stream other_deg away. Unwrapped to the nearest branch, each visit there and back can
+    # add or remove a whole turn (the ratchet seen on the piles); the river's motion leaves them out
+    t = 0.5 * np.arange(400)
+    river_az = 30.0 + drift_deg * np.arange(t.size)
+    seen = np.where(np.arange(t.size) % 7 == 3, river_az + other_deg, river_az) % 360.0
+    tr = RiverTracker(window_s=10.0)
+    unwrapped = np.array([tr.update(tk, a) for tk, a in zip(t, seen)])
+    expected_turns = drift_deg * (t.size - 1) / 360.0
+    assert tr.revolutions == pytest.approx(expected_turns, abs=1e-9)
+    assert tr.switches == np.count_nonzero(np.arange(t.size) % 7 == 3)
+    assert tr.omega_rad_s == pytest.approx(math.radians(drift_deg / 0.5))
+    motion = river_motion_deg(t, unwrapped)
+    assert (motion[-1] - motion[0]) / 360.0 == pytest.approx(expected_turns, abs=1e-9)
+    read = turns_after_onset(t, np.ones(t.size), unwrapped, ["continuous"] * t.size)
+    assert read["signed_turns_after_onset"] == pytest.approx(expected_turns, abs=1e-9)
+    assert tr.azimuth_deg == pytest.approx(seen[-1])          # where it is: the stream seen last
+    restored = RiverTracker.from_state(json.loads(json.dumps(tr.state())))
+    assert restored.state() == tr.state()
 
 
 # --------------------------------------------------------------------------- frame and crater

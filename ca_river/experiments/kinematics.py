@@ -49,8 +49,10 @@ def measure_run(run_dir: Path) -> dict:
     after = slice(onset, None)
     ok = np.isfinite(az[after])
     turned, direction = read["signed_turns_after_onset"], read["direction"]
-    # omega from the unwrapped azimuth over the settled stretch, in windows of ~10 samples
-    tt, aa, rr = t[after][ok], np.radians(az[after][ok]), r[after][ok]
+    # omega from the river's own motion (switches to another stream left out) over the settled
+    # stretch, in windows of ~10 samples
+    motion = river.river_motion_deg(t[after], az[after])
+    tt, aa, rr = t[after][ok], np.radians(motion[ok]), r[after][ok]
     win = max(5, len(tt) // 8)
     w_t, w_r, w_om = [], [], []
     for k in range(0, len(tt) - win + 1, win):

@@ -142,7 +142,7 @@ def measure_pile(run_dir: Path, until_s: float = math.inf) -> tuple[dict, list[d
     settled = regimes.settled_samples(t, labels, window)
     lab = np.asarray(labels)
     turns = river.turns_after_onset(t, r, ts["river_azimuth_deg"], labels)
-    azimuth = np.asarray(ts["river_azimuth_deg"], float)
+    azimuth = river.river_motion_deg(t, ts["river_azimuth_deg"])   # switches to another stream left out
     azimuth = azimuth[np.isfinite(azimuth)]
     row = {"final_radius_cm": float(r[-1]), "r1_cm": radii["r1"], "r2_cm": radii["r2"], "r3_cm": radii["r3"],
            "turns_after_onset": turns["signed_turns_after_onset"],

@@ -39,8 +39,20 @@ __all__ = [
     "Step", "RiverTracker", "bin_centres_deg", "frame_angles_deg", "foot_flux_by_azimuth",
     "river_azimuth_deg", "river_share", "footprint_radius_by_azimuth", "helicoid_jump",
     "height_by_azimuth", "height_step", "slope_by_azimuth", "river_frame", "crater_crest",
-    "theta_c_deg",
+    "theta_c_deg", "SWITCH_DEG", "SWITCH_RAD_S", "is_switch", "river_step_deg", "river_motion_deg",
 ]
+
+#: A step of the river's azimuth between two flowing samples larger than SWITCH_DEG and
+#: faster than SWITCH_RAD_S is a *switch*: the foot's largest flow has moved to another
+#: stream, not the river turning. Why: on the piles measured (docs/model.md, "Stream
+#: switches", session 12) the river moves at most about 20 degrees per 0.5-s sample, and
+#: the steps above 60 degrees (10-15 % of the samples where two streams share the foot)
+#: spread up to 180 degrees; unwrapped to the nearest branch, a pair of such switches
+#: between two streams half a turn apart adds or removes a whole turn.
+SWITCH_DEG = 60.0
+#: Faster than any river's turning (the mass balance gives about 1.5 rad/s at r = 1.5 cm);
+#: with samples further apart a large step may be the river's own motion, so it is kept.
+SWITCH_RAD_S = 2.0
 
 #: A single step of a profile by azimuth: ``size_cm`` (> 0, the largest difference between
 #: adjacent bins), ``azimuth_deg`` (the boundary between the two bins) and ``direction``,
@@ -50,6 +62,66 @@ Step = namedtuple("Step", ["size_cm", "azimuth_deg", "direction"])
 
 
 # --------------------------------------------------------------------------- helpers
+
+def is_switch(step_deg, dt_s):
+    """Whether an azimuth step of ``step_deg`` (degrees, nearest branch) over ``dt_s`` seconds
+    is a switch to another stream (see :data:`SWITCH_DEG`), element-wise.
+
+    Examples
+    --------
+    >>> is_switch(np.array([10.0, -170.0, 70.0]), 0.5)
+    array([False,  True,  True])
+    >>> bool(is_switch(70.0, 1.0))   # 70 degrees in 1 s may be the river turning at 1.2 rad/s
+    False
+    """
+    return np.abs(step_deg) > np.maximum(SWITCH_DEG, math.degrees(SWITCH_RAD_S) * np.asarray(dt_s, float))
+
+
+def river_step_deg(anchor_deg: float, anchor_s: float, azimuth_deg: float, time_s: float) -> float | None:
+    """The river's step from its last sample (``anchor_deg`` at ``anchor_s``) to a flowing
+    sample at ``azimuth_deg``, ``time_s`` (degrees, nearest branch), or None where the sample
+    is a switch to another stream (:func:`is_switch`): the river is then still at the anchor,
+    and the next sample's step is taken from it, so a visit to another stream loses none of
+    the river's own motion.
+
+    Examples
+    --------
+    >>> river_step_deg(350.0, 0.0, 5.0, 0.5), river_step_deg(5.0, 0.0, 180.0, 0.5)
+    (15.0, None)
+    """
+    step = (azimuth_deg - anchor_deg + 180.0) % 360.0 - 180.0
+    return None if is_switch(step, time_s - anchor_s) else float(step)
+
+
+def river_motion_deg(time_s, azimuth_deg) -> np.ndarray:
+    """The river's own motion: the azimuth with the samples on another stream left out.
+
+    ``azimuth_deg`` is a time series of azimuths (``river_azimuth_deg``, unwrapped or not, NaN
+    where nothing flows); the result starts at its first finite value and adds each step of
+    :func:`river_step_deg`; a switch's sample keeps the value before it; NaN where the input is.
+    This is how :class:`RiverTracker` counts :attr:`~RiverTracker.revolutions`.
+
+    Examples
+    --------
+    >>> t = np.arange(6) * 0.5
+    >>> az = np.array([0.0, 5.0, 175.0, 10.0, np.nan, 20.0])   # to another stream and back
+    >>> river_motion_deg(t, az)
+    array([ 0.,  5.,  5., 10., nan, 20.])
+    """
+    t = np.asarray(time_s, float)
+    az = np.asarray(azimuth_deg, float)
+    out = np.full(az.shape, np.nan)
+    anchor = None
+    for k in np.flatnonzero(np.isfinite(az)):
+        if anchor is None:
+            turned, anchor = az[k], (az[k], t[k])
+        else:
+            step = river_step_deg(anchor[0], anchor[1], az[k], t[k])
+            if step is not None:
+                turned, anchor = turned + step, (az[k], t[k])
+        out[k] = turned
+    return out
+
 
 def bin_centres_deg(bins: int) -> np.ndarray:
     """Azimuth of the centre of each of ``bins`` equal sectors (degrees).
@@ -259,9 +331,12 @@ class RiverTracker:
 
     Feed it samples ``(time_s, azimuth_deg)`` in order with :meth:`update`, with
     ``azimuth_deg=None`` (or NaN) when nothing flows. Each azimuth is unwrapped to within
-    +-180 degrees of the previous one, so the unwrapped azimuth keeps counting past 360.
-    :attr:`omega_rad_s` is the least-squares slope of the unwrapped azimuth against time
-    over the samples of the last ``window_s`` seconds (counter-clockwise positive).
+    +-180 degrees of the previous one, so the unwrapped azimuth keeps counting past 360:
+    it says where the river is. How far the river has turned (:attr:`turned_deg`,
+    :attr:`revolutions`) and :attr:`omega_rad_s` leave out the switches to another stream
+    (:func:`is_switch`, counted in :attr:`switches`): :attr:`omega_rad_s` is the
+    least-squares slope of the turned angle against time over the samples of the last
+    ``window_s`` seconds (counter-clockwise positive).
 
     Parameters
     ----------
@@ -275,6 +350,9 @@ class RiverTracker:
     ...     _ = tr.update(t, (350.0 + 20.0 * t) % 360.0)
     >>> tr.unwrapped_deg, round(tr.revolutions, 4), round(tr.omega_rad_s, 6)
     (550.0, 0.5556, 0.349066)
+    >>> _ = tr.update(11, 0.0); _ = tr.update(12, 210.0)   # to another stream, and back 20 degrees on
+    >>> tr.switches, round(tr.revolutions, 4), tr.unwrapped_deg % 360.0
+    (1, 0.6111, 210.0)
     >>> RiverTracker.from_state(tr.state()).state() == tr.state()
     True
     """
@@ -288,6 +366,9 @@ class RiverTracker:
         self.last_time_s: float | None = None
         self.first_deg: float | None = None
         self.unwrapped_deg: float | None = None
+        self.turned_deg: float | None = None   # how far the river has turned (river_motion_deg)
+        self.river_at: tuple[float, float] | None = None   # the river's last azimuth and time
+        self.switches = 0   # samples on another stream, left out of the turns
         self.n_samples = 0
         self.n_flowing = 0
 
@@ -303,13 +384,21 @@ class RiverTracker:
             a = float(azimuth_deg) % 360.0
             if self.unwrapped_deg is None:
                 u = a
-                self.first_deg = a
+                self.first_deg = self.turned_deg = a
+                self.river_at = (a, time_s)
             else:
                 u = self.unwrapped_deg + ((a - self.unwrapped_deg + 180.0) % 360.0 - 180.0)
+                step = river_step_deg(*self.river_at, a, time_s)
+                if step is None:
+                    self.switches += 1
+                else:
+                    self.turned_deg += step
+                    self.river_at = (a, time_s)
             self.unwrapped_deg = u
             self.n_flowing += 1
-            self._times.append(time_s)
-            self._unwrapped.append(u)
+            if self.river_at[1] == time_s:   # omega's fit takes the river's own samples only
+                self._times.append(time_s)
+                self._unwrapped.append(self.turned_deg)
         start = time_s - self.window_s
         k = 0
         while k < len(self._times) and self._times[k] < start:
@@ -344,10 +433,10 @@ class RiverTracker:
 
     @property
     def revolutions(self) -> float:
-        """Signed turns since the first flowing sample (ccw positive)."""
+        """Signed turns since the first flowing sample (ccw positive), switches left out."""
         if self.unwrapped_deg is None:
             return 0.0
-        return (self.unwrapped_deg - self.first_deg) / 360.0
+        return (self.turned_deg - self.first_deg) / 360.0
 
     def state(self) -> dict:
         """The running state as a plain, JSON-serialisable dict (for a checkpoint)."""
@@ -356,6 +445,9 @@ class RiverTracker:
             "last_time_s": self.last_time_s,
             "first_deg": self.first_deg,
             "unwrapped_deg": self.unwrapped_deg,
+            "turned_deg": self.turned_deg,
+            "river_at": None if self.river_at is None else list(self.river_at),
+            "switches": self.switches,
             "n_samples": self.n_samples,
             "n_flowing": self.n_flowing,
             "window": [[t, u] for t, u in zip(self._times, self._unwrapped)],
@@ -368,6 +460,14 @@ class RiverTracker:
         tr.last_time_s = None if state["last_time_s"] is None else float(state["last_time_s"])
         tr.first_deg = None if state["first_deg"] is None else float(state["first_deg"])
         tr.unwrapped_deg = None if state["unwrapped_deg"] is None else float(state["unwrapped_deg"])
+        # a checkpoint written before the switches were left out: the turned angle starts as the unwrapped one
+        turned = state.get("turned_deg", tr.unwrapped_deg)
+        tr.turned_deg = None if turned is None else float(turned)
+        at = state.get("river_at")
+        if at is None and tr.unwrapped_deg is not None:
+            at = (tr.unwrapped_deg % 360.0, tr.last_time_s)
+        tr.river_at = None if at is None else (float(at[0]), float(at[1]))
+        tr.switches = int(state.get("switches", 0))
         tr.n_samples = int(state["n_samples"])
         tr.n_flowing = int(state["n_flowing"])
         tr._times = [float(t) for t, _ in state["window"]]
@@ -376,7 +476,7 @@ class RiverTracker:
 
     def __repr__(self) -> str:
         return (f"RiverTracker(window_s={self.window_s}, unwrapped_deg={self.unwrapped_deg}, "
-                f"omega_rad_s={self.omega_rad_s:.4g}, revolutions={self.revolutions:.3f})")
+                f"omega_rad_s={self.omega_rad_s:.4g}, revolutions={self.revolutions:.3f}, switches={self.switches})")
 
 
 # --------------------------------------------------------------------------- the helicoid
@@ -389,17 +489,18 @@ def turns_after_onset(time_s, radius_cm, azimuth_deg, regime) -> dict:
     continuous stretch); the turns after it are the unwrapped azimuth's change from the
     first to the last flowing sample from the onset on, in turns, and ``direction`` their
     sense (+1 counter-clockwise, -1 clockwise, 0 none). Before any continuous sample the
-    onset is NaN and there are no turns. (``ca-river experiment kinematics`` and
-    ``summary.json`` both read the river this way.)
+    onset is NaN and there are no turns. The switches to another stream are left out
+    (:func:`river_motion_deg`). (``ca-river experiment kinematics`` and ``summary.json``
+    both read the river this way.)
 
     Examples
     --------
-    >>> t = np.arange(6.0)
-    >>> az = [np.nan, 10.0, 400.0, 370.0, 550.0, 730.0]
-    >>> labels = ["none", "unstable", "unstable", "continuous", "continuous", "intermittent"]
-    >>> d = turns_after_onset(t, t / 2, az, labels)
+    >>> t = 2.0 * np.arange(6)
+    >>> az = [np.nan, 10.0, 130.0, 250.0, 370.0, 490.0]
+    >>> labels = ["none", "unstable", "continuous", "continuous", "continuous", "intermittent"]
+    >>> d = turns_after_onset(t, t / 4, az, labels)
     >>> d["onset_time_s"], d["onset_radius_cm"], d["turns_after_onset"], d["direction"]
-    (3.0, 1.5, 1.0, 1)
+    (4.0, 1.0, 1.0, 1)
     """
     t = np.asarray(time_s, float)
     r = np.asarray(radius_cm, float)
@@ -409,7 +510,7 @@ def turns_after_onset(time_s, radius_cm, azimuth_deg, regime) -> dict:
         return {"onset_index": None, "onset_time_s": math.nan, "onset_radius_cm": math.nan,
                 "turns_after_onset": 0.0, "direction": 0, "signed_turns_after_onset": 0.0}
     onset = int(np.argmax(continuous))
-    after = az[onset:]
+    after = river_motion_deg(t[onset:], az[onset:])
     after = after[np.isfinite(after)]
     turned = float(after[-1] - after[0]) / 360.0 if after.size > 1 else 0.0
     return {"onset_index": onset, "onset_time_s": float(t[onset]), "onset_radius_cm": float(r[onset]),
