@@ -1,10 +1,10 @@
 """Read finished pile runs again with this checkout's river reading: turns, omega ~ r^a, t^b, switches.
 
-The regime labels stored in a run's time series are those of the code that ran it; this
-re-derives them (:func:`ca_river.observe.regimes.label_history`) before the kinematics' reading
-(:func:`ca_river.experiments.kinematics.measure_run`), so runs made before a change of the
-reading (session 12: the switches to another stream, docs/model.md "Stream switches") are read
-as a new run would be. Per run it prints the turns after onset (signed), the exponents, the
+The regime labels stored in a run's time series are those of the code that ran it; the
+kinematics' reading (:func:`ca_river.experiments.kinematics.measure_run`) and this script
+derive them again (:func:`ca_river.observe.regimes.label_history`), so runs made before a
+change of the reading (session 12: the switches to another stream, docs/model.md "Stream
+switches") are read as a new run would be. Per run it prints the turns after onset (signed), the exponents, the
 mass-balance ratio with delta_r = the run-out, the share of samples after the onset that are
 switches, and the helicoid's jump at the foot (delta_r, median) with its growth over 1-cm bins.
 
@@ -62,15 +62,9 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     print("run  F  seed  onset_r_cm  turns  omega_r_exp  omega_t_exp  law_ratio_runout  switch_share  "
           "delta_r_cm  delta_r_growth")
-    original = RunDir.timeseries
     for path in args.runs:
-        run = RunDir(Path(path))
-        ts = relabelled_timeseries(run)
-        RunDir.timeseries = lambda self, ts=ts: ts   # measure_run reads the relabelled series
-        try:
-            row = kinematics.measure_run(Path(path))
-        finally:
-            RunDir.timeseries = original
+        ts = relabelled_timeseries(RunDir(Path(path)))
+        row = kinematics.measure_run(Path(path))   # which labels the run again too
         if row["direction"] == 0 and not math.isfinite(row["onset_radius_cm"]):
             print(f"{path}  {row['flux_cm3_s']}  {row['seed']}  no continuous stretch")
             continue

@@ -51,3 +51,18 @@ def test_a_history_that_never_settles_has_no_radii():
     flux, az, share = _signals("unstable", np.random.default_rng(3))
     radii = transition_radii(T, 1 + T / 30, classify(T, flux, az, share))
     assert all(math.isnan(v) for v in radii.values())
+
+
+@pytest.mark.parametrize("every, expected", [(0, "continuous"), (8, "continuous"), (3, "unstable")])
+def test_switches_to_another_stream_count_against_one_river(every, expected):
+    # one river drifting 5 degrees a 0.5-s sample; every `every`-th sample the largest flow is a
+    # stream 170 degrees away. A switch is a step of the river in neither direction: an occasional
+    # one leaves the river continuous, frequent ones make the flow unstable (consistency below
+    # 0.7), whichever way the nearest-branch unwrapping happens to turn them
+    t = 0.5 * np.arange(200)
+    az = 5.0 * np.arange(t.size)
+    if every:
+        az = np.where(np.arange(t.size) % every == 1, az + 170.0, az)
+    unwrapped = np.degrees(np.unwrap(np.radians(az)))
+    labels = classify(t, np.full(t.size, 0.01), unwrapped, np.full(t.size, 0.8))
+    assert labels[-1] == expected

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ca_river.observe import river
+from ca_river.observe import regimes, river
 from ca_river.running.io import write_csv
 from ca_river.running.rundir import RunDir
 from ca_river.observe.observables import impact_centre
@@ -33,7 +33,9 @@ def measure_run(run_dir: Path) -> dict:
     scene, ts = run.scene(), run.timeseries()
     flux = scene["source"]["flux_cm3_s"]
     t, r, az, omega = ts["time_s"], ts["radius_cm"], ts["river_azimuth_deg"], ts["omega_rad_s"]
-    continuous = ts["regime"] == "continuous"
+    # labelled again, as the phase diagram does: the stored column is the code's that ran the pile
+    labels = np.asarray(regimes.label_history(ts, scene)[0])
+    continuous = labels == "continuous"
     row = {"flux_cm3_s": flux, "seed": scene["run"]["seed"], "boundary": scene["boundary"]["kind"],
            "run_dir": str(run.path),
            # the run's own Phi0 and Phi1, the lines its slope profile is drawn against
@@ -44,7 +46,7 @@ def measure_run(run_dir: Path) -> dict:
                    omega_law_ratio_runout=nan,
                    delta_r_cm=nan, river_slope_deg=nan, far_slope_deg=nan, theta_c_deg=nan, onset_radius_cm=nan)
         return row
-    read = river.turns_after_onset(t, r, az, ts["regime"])   # the same reading as summary.json's river block
+    read = river.turns_after_onset(t, r, az, labels)   # the same reading as summary.json's river block
     onset = read["onset_index"]
     after = slice(onset, None)
     ok = np.isfinite(az[after])

@@ -15,7 +15,8 @@ Criteria (each over a trailing window of ``window_s`` seconds of samples; define
 - otherwise the flow is steady, and it is **continuous** when one river carries it
   (median ``river_share`` at least ``share_min``, 0.5) and keeps one direction (direction
   consistency of the azimuth's steps at least ``consistency_min``, 0.7; a switch to another
-  stream, :func:`ca_river.observe.river.is_switch`, is not a step); else **unstable**
+  stream, :func:`ca_river.observe.river.is_switch`, counts as a step in neither direction);
+  else **unstable**
   (rivers that appear and disappear, or wander both ways).
 
 From the labels of a growing pile: ``r1`` is the radius where the first continuous
@@ -95,9 +96,11 @@ def classify(time_s, foot_flux_cm3, azimuth_deg, river_share, *, stopup_cm_s=Non
             continue
         shares = share[sl][flowing[sl] & np.isfinite(share[sl])]
         moving = flowing[sl] & np.isfinite(az[sl])
-        steps = np.diff(az[sl][moving])
-        steps = steps[(steps != 0) & ~river.is_switch(steps, np.diff(t[sl][moving]))]   # a switch is not a step
-        consistency = abs(np.sign(steps).sum()) / steps.size if steps.size else 0.0
+        steps, dts = np.diff(az[sl][moving]), np.diff(t[sl][moving])
+        steps, dts = steps[steps != 0], dts[steps != 0]
+        # a switch to another stream is no step of the river either way, and it counts against one river
+        signs = np.where(river.is_switch(steps, dts), 0.0, np.sign(steps))
+        consistency = abs(signs.sum()) / steps.size if steps.size else 0.0
         one_river = shares.size > 0 and np.median(shares) >= share_min
         labels.append("continuous" if one_river and consistency >= consistency_min else "unstable")
     return labels
