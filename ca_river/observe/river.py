@@ -51,7 +51,9 @@ __all__ = [
 #: between two streams half a turn apart adds or removes a whole turn.
 SWITCH_DEG = 60.0
 #: Faster than any river's turning (the mass balance gives about 1.5 rad/s at r = 1.5 cm);
-#: with samples further apart a large step may be the river's own motion, so it is kept.
+#: with samples further apart a large step may be the river's own motion, so it is kept. So
+#: a stay on another stream longer than about 1.6 s (180 degrees at this rate) reads as the
+#: river having moved there, by the nearest way.
 SWITCH_RAD_S = 2.0
 
 #: A single step of a profile by azimuth: ``size_cm`` (> 0, the largest difference between
