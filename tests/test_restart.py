@@ -123,3 +123,50 @@ def test_a_checkpoint_resumes_across_new_comments_but_not_a_new_generation(tmp_p
     res = run_cli("run", "--resume", str(out), "--threads", "2", "--quiet")
     assert res.returncode == 0, res.stderr
     _assert_identical(out, reference[2])
+
+
+#: rules.deposition_fed_only (research) reads the last step's exchanged layer, kept in the state as mobile_prev.
+FED = ["rules.deposition_fed_only=true", "lattice.size_cm=3", "source.flux_cm3_s=1.0"]
+
+
+def test_the_fed_only_rule_resumes_from_its_state_bit_for_bit():
+    """An engine that loads another's state halfway (mobile_prev included) ends as the uninterrupted one;
+    without mobile_prev it would not, so the state carries what the rule needs."""
+    from conftest import build
+
+    whole = build(FED)
+    assert "mobile_prev" in whole.state() and "mobile_prev" not in build(FED[1:]).state()
+    whole.advance(700)
+    half = whole.state()
+    counters, hits = whole.counters(), whole.speed_cap_hits()
+    whole.advance(500)
+    results = {}
+    for keep in (True, False):
+        eng = build(FED)
+        eng.load_state(half if keep else {k: v for k, v in half.items() if k != "mobile_prev"})
+        eng.set_counters(*counters)
+        eng.set_speed_cap_hits(hits)
+        eng.step_count = 700
+        eng.advance(500)
+        results[keep] = eng.state()
+    assert all(np.array_equal(results[True][k], v) for k, v in whole.state().items())
+    assert not all(np.array_equal(results[False][k], v) for k, v in whole.state().items()), \
+        "the test should see mobile_prev matter"
+
+
+def test_the_fed_only_rule_resumes_from_a_checkpoint_bit_for_bit(tmp_path):
+    sets = [*SETS, "--set", "rules.deposition_fed_only=true"]
+    whole = tmp_path / "whole"
+    res = run_cli("run", "--out", str(whole), "--threads", "1", *sets)
+    assert res.returncode == 0, res.stderr
+    out = tmp_path / "killed"
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    proc = subprocess.Popen([sys.executable, "-m", "ca_river.cli", "run", "--out", str(out), "--threads", "1", *sets],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    wait_for_checkpoint_step(out, 900, proc)
+    proc.kill()
+    proc.wait()
+    assert "state_mobile_prev" in read_npz(out / "checkpoint.npz")
+    res = run_cli("run", "--resume", str(out), "--threads", "1", "--quiet")
+    assert res.returncode == 0, res.stderr
+    _assert_identical(out, whole)

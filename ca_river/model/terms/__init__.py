@@ -42,7 +42,7 @@ TERMS: tuple[Term, ...] = (
     Term("settling", 1, ("material.stop_angle_deg", "material.stop_speed_cm_s", "rules.rest_static",
                          "rules.thin_layer", "material.h_stop_cm", "rules.thick_cm")),
     Term("deposition", 1, ("rules.deposition_per_s", "rules.deposition_deficit", "rules.deposition_confined",
-                           "rules.deposition_side_cm", "rules.thick_cm")),
+                           "rules.deposition_side_cm", "rules.deposition_fed_only", "rules.thick_cm")),
     Term("erosion", 1, ("rules.erosion_per_s", "rules.thick_cm")),
     Term("transport", 2, ("rules.directional", "rules.inertia", "rules.flow_exponent", "rules.heading_time_s")),
     Term("gravity", 2, ("rules.vector_gravity",)),
