@@ -50,6 +50,8 @@ SCENES = {
     # research: the rate only for fed ponds (the last exchange's layer kept as state, mobile_prev)
     "bcii_deposition_fed_only": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.deposition_fed_only=true"],
     "hele_shaw_deposition_fed_only": HELE_SHAW + ["rules.deposition_fed_only=true"],
+    "hele_shaw_deposition_fed_tolerance": HELE_SHAW + ["rules.deposition_fed_only=true",
+                                                       "rules.deposition_fed_tolerance=0.1"],
     # random states only: flying layers pass vmax (on a grown heap no grain is in flight at step 400)
     "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6",
                                                       "rules.impact_zone=false"],

@@ -106,6 +106,7 @@ class Params:
     deposition_confined: bool = False # terms/deposition.py: the rate applies only to layers confined sideways
     deposition_side_quanta: int = 0   # terms/deposition.py: the sideways tolerance (quanta)
     deposition_fed_only: bool = False # terms/deposition.py: the rate applies only to fed ponds (m >= m after the last exchange); only with the rate on
+    deposition_fed_tol256: int = 0    # terms/deposition.py: how much thinner (1/256 of the layer) a fed pond may be
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
     serial_max_cells: int = 0         # lattices up to this many cells step serially, several steps per launch (CPU)
@@ -230,6 +231,7 @@ def make_params(scene: dict) -> Params:
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
         deposition_fed_only=rules["deposition_fed_only"] and erosion_q16(rules["deposition_per_s"], dt) > 0,
+        deposition_fed_tol256=round(256 * rules["deposition_fed_tolerance"]),
         saltation=salt_on and flight > 0, impact_zone=zone,
         stir_quanta=_stir_quanta(scene, q_cm) if zone else 0,
         stir_until=_stir_until(pour_steps) if zone else 0, quenched_noise=rules["quenched_noise_deg"] > 0,

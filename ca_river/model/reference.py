@@ -244,7 +244,7 @@ class ReferenceStepper:
             if p.deposition_confined:
                 limited &= deposition.confined(self.masks, p, h, m, self.vel_x, self.vel_y)
             if self.fed_only:   # research: a draining pond settles whole
-                limited &= deposition.fed(m, self.mobile_prev)
+                limited &= deposition.fed(m, self.mobile_prev, self.p.deposition_fed_tol256)
             dep = np.where(limited, deposition.pond_rate(p, m, surface, dep), dep)
         h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
         if p.erosion_q16 > 0:

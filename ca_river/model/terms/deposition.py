@@ -91,12 +91,13 @@ def ti_pond_rate(p: ti.template(), mc, surface, dep):
 def ti_fed(eng: ti.template(), i, j, mc):
     """Whether the layer of ``mc`` quanta on cell (i, j) is fed: not thinner than right after the last
     step's exchange (``mobile2``, read before pass 1 overwrites it; a sleeping block's equals its layer)."""
-    return mc >= eng.mobile2[i, j]
+    # thinner by more than the tolerance (in 1/256 of the layer): draining, not the rounding's noise
+    return ti.i64(mc) * 256 >= ti.i64(eng.mobile2[i, j]) * (256 - eng.kp.deposition_fed_tol256)
 
 
-def fed(m, m_prev):
+def fed(m, m_prev, tol256=0):
     """:func:`ti_fed` for every cell; ``m_prev`` the layer after the last step's exchange."""
-    return m >= m_prev
+    return m.astype(np.int64) * 256 >= m_prev.astype(np.int64) * (256 - tol256)
 
 
 def pond_rate(p, m, surface, dep):
