@@ -20,26 +20,19 @@ from pathlib import Path
 import numpy as np
 
 from ca_river.experiments import kinematics
-from ca_river.observe import regimes, river
-from ca_river.running.observers import NO_PILE
+from ca_river.observe import river
 from ca_river.running.rundir import RunDir
 
 
-def relabelled_timeseries(run: RunDir) -> dict:
-    """The run's time series with its ``regime`` column derived by this checkout's classifier."""
-    ts = run.timeseries()
-    labels, _ = regimes.label_history(ts, run.scene())
-    ts["regime"] = np.array([NO_PILE if m <= 0 else lab for m, lab in zip(ts["mass_cm3"], labels)])
-    return ts
-
-
 def switch_share(ts: dict, onset: int) -> float:
-    """Share of the flowing samples after ``onset`` that the reading holds as switches."""
+    """Share of the steps between flowing samples after ``onset`` that are switches to another
+    stream: the river's motion holds while the azimuth moved (:func:`ca_river.observe.river.river_motion_deg`)."""
     t, az = ts["time_s"][onset:], ts["river_azimuth_deg"][onset:]
     ok = np.isfinite(az)
     if ok.sum() < 2:
         return math.nan
-    return float(np.mean(np.diff(river.river_motion_deg(t, az)[ok]) == 0))
+    held = np.diff(river.river_motion_deg(t, az)[ok]) == 0
+    return float(np.mean(held & (np.diff(az[ok]) != 0)))
 
 
 def jump_growth(ts: dict, onset: int) -> float:
@@ -63,13 +56,11 @@ def main(argv=None) -> None:
     print("run  F  seed  onset_r_cm  turns  omega_r_exp  omega_t_exp  law_ratio_runout  switch_share  "
           "delta_r_cm  delta_r_growth")
     for path in args.runs:
-        ts = relabelled_timeseries(RunDir(Path(path)))
-        row = kinematics.measure_run(Path(path))   # which labels the run again too
-        if row["direction"] == 0 and not math.isfinite(row["onset_radius_cm"]):
+        row = kinematics.measure_run(Path(path))   # which labels the run again
+        if "_onset_index" not in row:
             print(f"{path}  {row['flux_cm3_s']}  {row['seed']}  no continuous stretch")
             continue
-        onset = river.turns_after_onset(ts["time_s"], ts["radius_cm"], ts["river_azimuth_deg"],
-                                        ts["regime"])["onset_index"]
+        ts, onset = RunDir(Path(path)).timeseries(), row["_onset_index"]
         print(f"{path}  {row['flux_cm3_s']}  {row['seed']}  {row['onset_radius_cm']:.2f}  "
               f"{row['direction'] * row['turns_after_onset']:+.2f}  {row['omega_r_exponent']:+.2f}  "
               f"{row['omega_t_exponent']:+.2f}  {row['omega_law_ratio_runout']:.2f}  "

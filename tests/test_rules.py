@@ -257,3 +257,4 @@ def test_the_fed_only_rule_exists_only_with_the_deposition_rate():
     no_rate = params("rules.deposition_per_s=0", "rules.deposition_fed_only=true")
     assert not no_rate.deposition_fed_only
     assert compile_key(no_rate) == compile_key(params("rules.deposition_per_s=0"))
+    assert compile_key(params("rules.deposition_fed_tolerance=0.1")) == compile_key(params())   # alone: nothing

@@ -91,6 +91,7 @@ def measure_run(run_dir: Path) -> dict:
                delta_r_cm=delta_r,
                river_slope_deg=river_slope, far_slope_deg=far_slope, theta_c_deg=float(theta_c),
                onset_radius_cm=float(r[onset]))
+    row["_onset_index"] = onset   # the sample where the river settled, in the labels read above
     row["_windows"] = {"t": w_t.tolist(), "r": w_r.tolist(), "omega": w_om.tolist(), "law": law.tolist()}
     row["_profiles"] = {"angle_deg": river.frame_angles_deg(bins).tolist(), "slope_deg": frame.tolist(),
                         "crest_angle_deg": river.frame_angles_deg(len(crest_frame)).tolist(),

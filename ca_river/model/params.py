@@ -179,6 +179,11 @@ def erosion_q16(rate_per_s: float, dt_s: float) -> int:
     return round(min(rate_per_s * dt_s, 1.0) * 65536)
 
 
+def _fed_only(rules: dict, dt: float) -> bool:
+    """rules.deposition_fed_only (research, issue 14): on only where the pond rate is on."""
+    return bool(rules["deposition_fed_only"]) and erosion_q16(rules["deposition_per_s"], dt) > 0
+
+
 def make_params(scene: dict) -> Params:
     """Derive the lattice constants of a resolved scene (see :func:`ca_river.model.scene.resolve_scene`).
 
@@ -230,8 +235,9 @@ def make_params(scene: dict) -> Params:
         thick_quanta=round(rules["thick_cm"] / q_cm), deposition_q16=erosion_q16(rules["deposition_per_s"], dt),
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
-        deposition_fed_only=rules["deposition_fed_only"] and erosion_q16(rules["deposition_per_s"], dt) > 0,
-        deposition_fed_tol256=round(256 * rules["deposition_fed_tolerance"]),
+        deposition_fed_only=_fed_only(rules, dt),
+        # compiled in, so only with the rule: a tolerance alone must not change a scene's compile key
+        deposition_fed_tol256=round(256 * rules["deposition_fed_tolerance"]) if _fed_only(rules, dt) else 0,
         saltation=salt_on and flight > 0, impact_zone=zone,
         stir_quanta=_stir_quanta(scene, q_cm) if zone else 0,
         stir_until=_stir_until(pour_steps) if zone else 0, quenched_noise=rules["quenched_noise_deg"] > 0,

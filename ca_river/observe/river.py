@@ -384,21 +384,23 @@ class RiverTracker:
         u = None
         if azimuth_deg is not None and np.isfinite(azimuth_deg):
             a = float(azimuth_deg) % 360.0
+            on_river = True
             if self.unwrapped_deg is None:
                 u = a
                 self.first_deg = self.turned_deg = a
-                self.river_at = (a, time_s)
             else:
                 u = self.unwrapped_deg + ((a - self.unwrapped_deg + 180.0) % 360.0 - 180.0)
                 step = river_step_deg(*self.river_at, a, time_s)
-                if step is None:
-                    self.switches += 1
-                else:
+                on_river = step is not None
+                if on_river:
                     self.turned_deg += step
-                    self.river_at = (a, time_s)
+                else:
+                    self.switches += 1
+            if on_river:
+                self.river_at = (a, time_s)
             self.unwrapped_deg = u
             self.n_flowing += 1
-            if self.river_at[1] == time_s:   # omega's fit takes the river's own samples only
+            if on_river:   # omega's fit takes the river's own samples only
                 self._times.append(time_s)
                 self._unwrapped.append(self.turned_deg)
         start = time_s - self.window_s
