@@ -47,8 +47,8 @@ EXPERIMENT_HELP = {
                   "Running time: the default 3 gaps x 3 fluxes x 2 seeds of 300 s take about 15 minutes on 2 "
                   "cores (20-80 s a heap); --fast: 8 cm cells, 20 s, under a minute.",
                   "ca-river experiment hele-shaw --fluxes 0.125,0.25 --gaps 0.4 --seeds 1",
-                  ("fast", "executor", "workers", "scheduler", "resume", "fluxes_hele_shaw", "gaps", "seeds",
-                   "duration_hele_shaw", "phase_diagram")),
+                  ("fast", "executor", "workers", "scheduler", "resume", "fluxes_hele_shaw", "gaps", "heights",
+                   "seeds", "duration_hele_shaw", "phase_diagram")),
     "phase-diagram": ("The regime map: piles grown at several fluxes through the continuous and intermittent "
                       "regimes; r1, r2, r3 per flux (phase_diagram.csv, phase_diagram.png).",
                       "Running time: the full plan (F = 0.5, 1, 1.5, 2 cm^3/s x seeds 3, 4, each pile grown to "
@@ -91,6 +91,9 @@ EXPERIMENT_OPTIONS = {
                                              help="fluxes F in cm^3/s, comma-separated (default 0.125,0.25,0.5)")),
     "gaps": (("--gaps",), dict(default=None, metavar="LIST",
                                help="plate gaps w in cm, comma-separated (default 0.4,0.8,1.2)")),
+    "heights": (("--heights",), dict(default=None, metavar="LIST",
+                                     help="feeding heights H above the heap's top in cm (source.drop_height_cm), "
+                                          "comma-separated (default: the scene's one height; target H8)")),
     "seeds": (("--seeds",), dict(default=None, metavar="LIST", help="seeds, comma-separated (default 1,2; segregation --pile: 3)")),
     "duration_kinematics": (("--duration",), dict(type=float, default=None, metavar="S",
                                                   help="simulated seconds per pile (default 200)")),
@@ -485,16 +488,23 @@ def _hele_shaw(args) -> int:
     fluxes = parse_list(args.fluxes, "--fluxes") if args.fluxes else ((0.25, 1.0) if fast else (0.125, 0.25, 0.5))
     gaps = parse_list(args.gaps, "--gaps") if args.gaps else ((0.4, 1.2) if fast else (0.4, 0.8, 1.2))
     seeds = parse_list(args.seeds, "--seeds", int) if args.seeds else ((1,) if fast else (1, 2))
+    heights = parse_list(args.heights, "--heights") if args.heights else None
     duration = args.duration if args.duration is not None else (20.0 if fast else 300.0)
     if duration <= 0:
         raise SceneError(f"--duration must be positive, not {duration:g}.")
-    rows = run_hele_shaw(out, fluxes=fluxes, gaps=gaps, seeds=seeds, duration_s=duration,
+    rows = run_hele_shaw(out, fluxes=fluxes, gaps=gaps, seeds=seeds, heights=heights, duration_s=duration,
                          size_cm=8.0 if fast else 22.0, executor=args.executor, workers=args.workers,
                          scheduler=args.scheduler, resume=args.resume, phase_diagram=args.phase_diagram,
                          progress=not args.fast)
     for r in rows:
         x = f"x_ci = {r['x_ci_cm']:.2f} cm" if r["x_ci_cm"] != "" else "no transition"
-        print(f"w = {r['gap_cm']:g} cm, F = {r['flux_cm3_s']:g} cm^3/s, seed {r['seed']}: {x}")
+        print(f"w = {r['gap_cm']:g} cm, F = {r['flux_cm3_s']:g} cm^3/s, H = {r['drop_height_cm']:g} cm, "
+              f"seed {r['seed']}: {x}")
+    if heights is not None and len(heights) > 1:
+        from ca_river.experiments.hele_shaw_experiment import height_exponents
+
+        for (gap, flux), b in height_exponents(rows).items():
+            print(f"w = {gap:g} cm, F = {flux:g} cm^3/s: x_ci ~ H^{b:.2f} (target H8: H^0.5)")
     print(out / "hele_shaw.csv")
     return 0
 

@@ -7,8 +7,12 @@ change of the reading (session 12: the switches to another stream, docs/model.md
 switches") are read as a new run would be. Per run it prints the turns after onset (signed), the exponents, the
 mass-balance ratio with delta_r = the run-out, the share of samples after the onset that are
 switches, and the helicoid's jump at the foot (delta_r, median) with its growth over 1-cm bins.
+With ``--by-radius`` it prints, per 1-cm bin of the pile's radius (the whole run, onset or not),
+the switch share and the median share of the foot's flux in the river's sector (``river_share``):
+where the foot is shared by a second stream (session 13: on small piles, the paper's unstable
+regime P1, not near r2).
 
-    python experiments/river_reread.py RUN [RUN ...]
+    python experiments/river_reread.py RUN [RUN ...] [--by-radius]
 """
 
 from __future__ import annotations
@@ -35,6 +39,29 @@ def switch_share(ts: dict, onset: int) -> float:
     return float(np.mean(held & (np.diff(az[ok]) != 0)))
 
 
+def by_radius(ts: dict, edges_cm) -> list[tuple[float, float]]:
+    """(switch share, median river share) of the samples in each bin [edges[k], edges[k+1]) of the
+    pile's radius; NaN where a bin has fewer than 10 flowing samples.
+
+    >>> t = np.arange(8) * 0.5
+    >>> ts = {"time_s": t, "river_azimuth_deg": np.array([0, 2, 4, 184, 6, 8, 10, 12.0]),
+    ...       "radius_cm": np.linspace(1, 2.9, 8), "river_share": np.full(8, 0.5)}
+    >>> by_radius(ts, [0, 1, 3])   # the step to 184 deg is a switch; the next steps from 4 deg, the river's
+    [(nan, nan), (0.14285714285714285, 0.5)]
+    """
+    t, az, r = ts["time_s"], ts["river_azimuth_deg"], ts["radius_cm"]
+    ok = np.isfinite(az)
+    t, az, r, share = t[ok], az[ok], r[ok], np.asarray(ts["river_share"])[ok]
+    held = (np.diff(river.river_motion_deg(t, az)) == 0) & (np.diff(az) != 0)
+    out = []
+    for lo, hi in zip(edges_cm[:-1], edges_cm[1:]):
+        step = (r[1:] >= lo) & (r[1:] < hi)
+        sample = (r >= lo) & (r < hi)
+        out.append((float(held[step].mean()), float(np.nanmedian(share[sample])))
+                   if step.sum() >= 7 and sample.sum() >= 7 else (math.nan, math.nan))
+    return out
+
+
 def jump_growth(ts: dict, onset: int) -> float:
     """Exponent of the helicoid jump's median against r over the 1-cm bins after ``onset``."""
     r, jump = ts["radius_cm"][onset:], ts["helicoid_jump_cm"][onset:]
@@ -52,7 +79,18 @@ def jump_growth(ts: dict, onset: int) -> float:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="finished pile run folders")
+    ap.add_argument("--by-radius", action="store_true",
+                    help="per 1-cm bin of radius: the switch share and the river's share of the foot flux")
     args = ap.parse_args(argv)
+    if args.by_radius:
+        edges = list(range(1, 10))
+        print("run  F  seed  " + "  ".join(f"{a}-{b}cm:switch/share" for a, b in zip(edges[:-1], edges[1:])))
+        for path in args.runs:
+            scene = RunDir(Path(path)).scene()
+            cells = by_radius(RunDir(Path(path)).timeseries(), edges)
+            print(f"{path}  {scene['source']['flux_cm3_s']}  {scene['run']['seed']}  " + "  ".join(
+                "   -      " if math.isnan(sw) else f"{sw:.2f}/{sh:.2f}" for sw, sh in cells))
+        return
     print("run  F  seed  onset_r_cm  turns  omega_r_exp  omega_t_exp  law_ratio_runout  switch_share  "
           "delta_r_cm  delta_r_growth")
     for path in args.runs:

@@ -3,12 +3,14 @@
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ca_river.observe import hele_shaw
 from ca_river.experiments.hele_shaw_experiment import COLUMNS, run_hele_shaw
+from ca_river.running.rundir import RunDir
 from ca_river.running.runner import run_scene
 from ca_river.model.scene import load_scene
 from conftest import run_cli, wait_for_checkpoint_step
@@ -105,11 +107,23 @@ def test_the_experiment_writes_its_table_and_figure(tmp_path):
         table = list(csv.DictReader(fh))
     assert list(table[0]) == COLUMNS and len(table) == 2
     assert sorted(float(r["flux_cm3_s"]) for r in table) == [0.25, 1.0]
+    assert {float(r["drop_height_cm"]) for r in table} == {2.0}   # the scene's own feeding height
     for back in table:
         hs = json.loads((tmp_path / "sweep" / "runs" / back["run_dir"][-4:] / "summary.json").read_text())["hele_shaw"]
         # an empty cell exactly where the run found no transition (NaN, written as null)
         assert (back["x_ci_cm"] == "") == (hs["x_ci_cm"] is None)
     assert (tmp_path / "hele_shaw.png").stat().st_size > 5000
+    assert not (tmp_path / "hele_shaw_height.png").exists()   # one height: no height figure
+
+
+def test_the_experiment_sweeps_the_feeding_height(tmp_path):
+    """--heights (target H8) adds source.drop_height_cm to the sweep, the table and a figure."""
+    rows = run_hele_shaw(tmp_path, fluxes=(0.25,), gaps=(0.4,), seeds=(1,), heights=(1.0, 4.0), duration_s=2.0,
+                         size_cm=4.0, workers=2, progress=False)
+    assert sorted(r["drop_height_cm"] for r in rows) == [1.0, 4.0]
+    for r in rows:   # each heap ran at its own height
+        assert RunDir(Path(r["run_dir"])).scene()["source"]["drop_height_cm"] == r["drop_height_cm"]
+    assert (tmp_path / "hele_shaw_height.png").stat().st_size > 5000
 
 
 @pytest.mark.parametrize("sets, words", [

@@ -249,6 +249,28 @@ def _after_header(md: str) -> str:
     return md[md.index("## Targets"):]
 
 
+def test_the_feeding_height_law_comes_from_the_height_experiment(tmp_path):
+    """H8's second check fits x_ci ~ H^b per flux over the feeding-height plan's w = 4 mm heaps."""
+    from ca_river.report.evidence import read_outputs
+    from ca_river.report.measure import measure
+
+    plan = next(p for p in report_plan.plans(fast=False) if p.id == "hele-shaw-height")
+    assert plan.name == "hele-shaw" and "--heights" in plan.args
+
+    def h8(law):
+        rows = [dict(gap_cm=0.4, flux_cm3_s=f, drop_height_cm=h, seed=s, x_ci_cm=law(f, h) + 0.01 * s)
+                for f in (0.125, 0.25) for h in (1.0, 2.0, 4.0) for s in (1, 2)]
+        write_csv(tmp_path / "hele_shaw.csv", hele_shaw_experiment.COLUMNS, rows)
+        evidence = {"hele-shaw-height": read_outputs(report_plan.Source(plan, tmp_path, False, "cmd", "reused"))}
+        return measure("H8", evidence, {})[1]
+
+    rooted = h8(lambda f, h: 30 * f * h ** 0.5)
+    assert rooted.finite == pytest.approx([0.5, 0.5], abs=0.01) and verdict(rooted)[0] == "met"
+    flat = h8(lambda f, h: 30 * f)   # the feeding height does nothing
+    assert flat.finite == pytest.approx([0.0, 0.0], abs=0.01) and verdict(flat)[0] == "missed"
+    assert "not in a --fast report" in measure("H8", {}, {})[1].reason
+
+
 def test_the_committed_report_is_what_the_command_writes(tmp_path, monkeypatch):
     """docs/report/report.md is ``ca-river report --out docs/report --reuse docs``, its header aside."""
     monkeypatch.chdir(REPO)

@@ -55,16 +55,16 @@ def _header(args_text, fast, sources, scene, wall_s) -> list[tuple[str, str]]:
               ("machine", f"{platform.node() or 'unknown'}: {platform.platform()}, {os.cpu_count()} cores, "
                           f"Python {platform.python_version()}"),
               ("wall time", f"{wall_s:.0f} s for this report (experiments run: "
-                            f"{', '.join(s.plan.name for s in sources if s.ran) or 'none, all reused'})")]
-    older = [s.plan.name for s in sources if s.older]
+                            f"{', '.join(s.plan.id for s in sources if s.ran) or 'none, all reused'})")]
+    older = [s.plan.id for s in sources if s.older]
     header.append(("model generation", f"{GENERATION}: {HISTORY[GENERATION]}; " +
                    (f"measured on an older generation, and marked so in their rows: {', '.join(older)}"
                     if older else "every experiment read was measured on it")))
     for s in sources:
-        header.append((f"experiment {s.plan.name}", f"{s.note}, {describe(s.generation)}: {s.folder} "
+        header.append((f"experiment {s.plan.id}", f"{s.note}, {describe(s.generation)}: {s.folder} "
                                                     f"({s.plan.timing}); command: {s.command}"))
     header.append(("error against run time", "see the figure 'Error against run time' (convergence experiment)"
-                   if any(s.plan.name == "convergence" for s in sources) else
+                   if any(s.plan.id == "convergence" for s in sources) else
                    "not in a fast report (the convergence experiment takes 25 minutes)"))
     return header
 
@@ -98,10 +98,10 @@ def build_report(out: Path, *, fast: bool = False, workers: int | None = None, e
         raise SceneError(f"--reuse {reuse} is not a folder (it should hold experiment folders such as kinematics/).")
     options = (("workers", "--workers", workers), ("executor", "--executor", executor if executor != "local" else None))
     sources = [obtain(p, out / "experiments", reuse=reuse, resume=resume, run_options=options) for p in plans(fast)]
-    evidence = {s.plan.name: read_outputs(s) for s in sources}
+    evidence = {s.plan.id: read_outputs(s) for s in sources}
     scene = load_scene("bcii")[0]
     figures = figs.collect(evidence, roughness_profiles(evidence))
-    commands = {s.plan.name: s.command for s in sources}
+    commands = {s.plan.id: s.command for s in sources}
     rows = []
     for target in TARGETS:
         checks = measure(target.id, evidence, scene)
@@ -109,8 +109,8 @@ def build_report(out: Path, *, fast: bool = False, workers: int | None = None, e
         shown = target.figure if fig is not None and (fig.model or fig.paper) else ""
         used = [name for c in checks for name in (c.source or target.experiment).split()]
         behind = "; ".join(dict.fromkeys(commands[n] for n in used if n in commands))
-        older = "; ".join(dict.fromkeys(f"{s.plan.name} on {s.older}" for s in sources
-                                        if s.plan.name in used and s.older))
+        older = "; ".join(dict.fromkeys(f"{s.plan.id} on {s.older}" for s in sources
+                                        if s.plan.id in used and s.older))
         rows.append(Row(target, checks, row_verdict(checks), shown, behind or "none: no experiment measures it",
                         fast, older))
     args_text = command or shlex.join(["ca-river", "report", "--out", str(out)] + ["--fast"] * fast +

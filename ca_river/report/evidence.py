@@ -11,7 +11,7 @@ from ca_river.running.rundir import RunDir
 
 #: The tables each experiment writes, by experiment name.
 TABLES = {"kinematics": ("kinematics.csv",), "phase-diagram": ("phase_diagram.csv", "phase_runs.csv"),
-          "hele-shaw": ("hele_shaw.csv",), "convergence": ("convergence.csv", "runs.csv", "seed_scatter.csv"),
+          "hele-shaw": ("hele_shaw.csv",), "hele-shaw-height": ("hele_shaw.csv",), "convergence": ("convergence.csv", "runs.csv", "seed_scatter.csv"),
           "segregation": ("segregation.csv",)}
 #: Side files in JSON, by experiment name (the kinematics experiment's omega windows, row by row).
 SIDE_FILES = {"kinematics": ("windows.json",)}
@@ -40,7 +40,7 @@ class Outputs:
 
     def rows(self, table: str | None = None) -> list[dict]:
         """The rows of a table (the experiment's first table by default)."""
-        return self.tables.get(table or TABLES[self.source.plan.name][0], [])
+        return self.tables.get(table or TABLES[self.source.plan.id][0], [])
 
     def run_of(self, row: dict) -> RunDir | None:
         """The run folder behind a row, where it is kept inside the experiment's folder."""
@@ -54,7 +54,7 @@ class Outputs:
 
 def read_outputs(source: Source) -> Outputs:
     """The tables, side files and inner run folders of one experiment's folder."""
-    name = source.plan.name
+    name = source.plan.id
     out = Outputs(source)
     for table in TABLES[name]:
         path = source.folder / table

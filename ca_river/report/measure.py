@@ -440,6 +440,8 @@ def _h7(ev, scene):
 
 
 def _h8(ev, scene):
+    from ca_river.experiments.hele_shaw_experiment import height_exponents
+
     rows = _hs(ev)
     fits = []
     for seed in sorted({r["seed"] for r in rows}):
@@ -451,8 +453,17 @@ def _h8(ev, scene):
             fits.append(float(1.0 - residual.var() / y.var()) if y.var() > 0 else NAN)
     return [Check("R^2 of a straight line through x_ci(F) at w = 4 mm", "linear in F", None, fits, "", "linear",
                   reason="fewer than three fluxes with an x_ci at w = 4 mm"),
-            Check("x_ci against the feeding height H", "as sqrt(H)", None, [], "", "positive",
-                  reason="no experiment varies the feeding height (source.drop_height_cm)")]
+            Check("exponent b of x_ci ~ H^b at w = 4 mm (H = 1-4 cm, per flux, seeds pooled)", "as sqrt(H)", 0.5,
+                  list(height_exponents(_hs_height(ev)).values()), "", "height_exponent",
+                  reason=("the feeding-height experiment is not in a --fast report"
+                          if ev.get("hele-shaw-height") is None else
+                          "no heap of the feeding-height experiment turned intermittent at two heights"),
+                  source="hele-shaw-height")]
+
+
+def _hs_height(ev) -> list[dict]:
+    out = ev.get("hele-shaw-height")
+    return [r for r in out.rows() if math.isclose(r["gap_cm"], 0.4)] if out else []
 
 
 def _k6(ev, scene):

@@ -43,6 +43,9 @@ class ExperimentPlan:
         Column values each of which some row of the table must hold.
     timing : str
         How long it takes, in words.
+    key : str, optional
+        What the report calls it, where one experiment runs under two plans (the Hele-Shaw
+        cell's gaps and fluxes, and its feeding heights); by default :attr:`name`.
     """
 
     name: str
@@ -51,6 +54,12 @@ class ExperimentPlan:
     args: tuple
     points: tuple
     timing: str
+    key: str = ""
+
+    @property
+    def id(self) -> str:
+        """The report's name for this plan's evidence: :attr:`key`, or :attr:`name`."""
+        return self.key or self.name
 
     def command(self, out: Path, extra: tuple = ()) -> str:
         """The exact command line that writes this experiment into ``out``."""
@@ -103,6 +112,12 @@ def plans(fast: bool) -> list[ExperimentPlan]:
                        "about a minute" if fast else "about 15 minutes on 2 cores"),
     ]
     if not fast:   # the convergence runs take 20 minutes, the two-size heaps 3-10: the full report only
+        hs_h = (1.0, 2.0, 4.0)   # H8: x_ci against the feeding height at w = 4 mm
+        out.append(ExperimentPlan("hele-shaw", "hele_shaw_height", "hele_shaw.csv",
+                                  ("--fluxes", "0.125,0.25", "--gaps", "0.4", "--heights", join(hs_h),
+                                   "--seeds", join(hs_s)),
+                                  _grid(gap_cm=(0.4,), flux_cm3_s=(0.125, 0.25), drop_height_cm=hs_h, seed=hs_s),
+                                  "about 5 minutes on 2 cores (12 heaps of 300 s)", key="hele-shaw-height"))
         out.append(ExperimentPlan("convergence", "convergence", "runs.csv", (),
                                   tuple({"run": p.name} for p in convergence.plan(fast=False)),
                                   "about 20 minutes on one core"))

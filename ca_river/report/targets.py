@@ -82,6 +82,7 @@ TOLERANCES = {
     "roughness": Tolerance("rel", 0.5, "the paper's one significant figure (0.1 and 0.3 mm)"),
     "strata_contrast": Tolerance("max", 0.25, "chosen here: 'visible only once intermittent' read as strata "
                                               "before x_ci at most a quarter as strong as after"),
+    "height_exponent": Tolerance("abs", 0.15, "issue 14's bound: b within 0.15 of 1/2"),
     "linear": Tolerance("min", 0.9, "chosen here: R^2 of a straight line through x_ci(F) of at least 0.9"),
 }
 
