@@ -116,8 +116,6 @@ def clause_masks(ref, h, m) -> dict:
         limited = pond & thick & ~at_rest
         if p.deposition_confined:
             limited &= deposition.confined(ref.masks, p, h, m, ref.vel_x, ref.vel_y)
-        if p.deposition_fed_only:   # research: fed ponds only (h, m: the reference's state)
-            limited &= deposition.fed(m, ref.mobile_prev, ref.p.deposition_fed_tol256)
     rest = layer & ~pond & (np.minimum(surface, steepest) <= ref.rest) & (at_rest | ~thick)
     return {"pond_whole": pond & ~limited, "pond_rate": limited, "rest_thin": rest & ~thick,
             "rest_thick_at_rest": rest & thick, "thin_law": layer & ~pond & ~rest}

@@ -47,11 +47,6 @@ SCENES = {
                                                   "rules.deposition_side_cm=0.004"],
     "bcii_deposition_confined": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.deposition_per_s=45.155",
                                  "rules.deposition_confined=true"],
-    # research: the rate only for fed ponds (the last exchange's layer kept as state, mobile_prev)
-    "bcii_deposition_fed_only": ["lattice.size_cm=3", "source.flux_cm3_s=1.0", "rules.deposition_fed_only=true"],
-    "hele_shaw_deposition_fed_only": HELE_SHAW + ["rules.deposition_fed_only=true"],
-    "hele_shaw_deposition_fed_tolerance": HELE_SHAW + ["rules.deposition_fed_only=true",
-                                                       "rules.deposition_fed_tolerance=0.1"],
     # random states only: flying layers pass vmax (on a grown heap no grain is in flight at step 400)
     "hele_shaw_wall_friction_saltation": HELE_SHAW + ["boundary.wall_friction=0.5", "material.saltation_cm=0.6",
                                                       "rules.impact_zone=false"],
@@ -72,7 +67,7 @@ GROWN_PILE_SCENES = [name for name in SCENES if name not in ("hele_shaw_wall_fri
 RANDOM_STATE_SCENES = ["bcii_model", "bcii_courant_quarter", "bci_floor_rounding", "box_bare", "hele_shaw_wall_friction_saltation",
                        "no_river_terms", "preset_wide_saltation", "hele_shaw_two_sizes_saltation",
                        "bci_two_sizes_sorted", "hele_shaw_deposition_confined",
-                       "bcii_deposition_confined", "bcii_impact_zone", "bcii_deposition_fed_only"]
+                       "bcii_deposition_confined", "bcii_impact_zone"]
 
 #: The engine's scratch fields, in the order the passes write them.
 _PASSES = [("static2", "1 exchange"), ("mobile2", "1 exchange"), ("surf", "1 exchange"),
@@ -167,8 +162,6 @@ def _random_state(p, rng):
         state["mobile_c"] = rng.integers(0, mobile + 1)
         state["active_c"] = rng.integers(0, active + 1)
         state["sub_c"] = rng.integers(0, static - active + 1)
-    if p.deposition_fed_only:   # the last exchange's layer: thinner, as thick and thicker than now
-        state["mobile_prev"] = rng.integers(0, 2 * mobile + 2)
     if p.wall is not None:
         for key in state:
             state[key] = np.where(p.wall != 0, 0, state[key])

@@ -109,8 +109,7 @@ def test_scene_compiles_only_what_it_enables():
                                       ["boundary.kind=hele_shaw", "lattice.size_cm=12", "boundary.gap_cm=0.4",
                                        "boundary.wall_friction=0.3", "observe.river=false"],
                                       ["rules.preset=no_hysteresis"],
-                                      ["numerics.courant=0.25"],   # failing cells wait for their tick
-                                      ["rules.deposition_fed_only=true"]])   # reads the last exchange's layer
+                                      ["numerics.courant=0.25"]])   # failing cells wait for their tick
 def test_skipping_frozen_blocks_changes_no_bit(boundary):
     # a pile on a table wider than it, so that many blocks sleep; pour, then let it settle
     sets = ["lattice.size_cm=6", "source.flux_cm3_s=1.0", "source.pour_s=5"] + boundary
@@ -240,21 +239,3 @@ def test_erosion_below_one_quantum_a_step_is_not_lost():
     assert excess * p.erosion_q16 // 65536 == 0, "the case where a floor lifts nothing"
     expected = excess * p.erosion_q16 / 65536 * (p.nx - 4) * (p.ny - 4)
     assert abs(lifted - expected) < 0.15 * expected, (lifted, expected)
-
-
-def test_the_fed_only_rule_exists_only_with_the_deposition_rate():
-    """rules.deposition_fed_only (research) compiles nothing without rules.deposition_per_s, and off
-    it is the default scene's compile key but for its own flag."""
-    from ca_river.model.kernel_params import compile_key
-    from ca_river.model.params import make_params
-    from ca_river.model.scene import load_scene
-
-    def params(*sets):
-        return make_params(load_scene("bcii", list(sets))[0])
-
-    assert params("rules.deposition_fed_only=true").deposition_fed_only
-    assert not params().deposition_fed_only
-    no_rate = params("rules.deposition_per_s=0", "rules.deposition_fed_only=true")
-    assert not no_rate.deposition_fed_only
-    assert compile_key(no_rate) == compile_key(params("rules.deposition_per_s=0"))
-    assert compile_key(params("rules.deposition_fed_tolerance=0.1")) == compile_key(params())   # alone: nothing

@@ -88,7 +88,8 @@ def run_hele_shaw(out: Path, *, fluxes=(0.125, 0.25, 0.5), gaps=(0.4, 0.8, 1.2),
 
 def height_exponents(rows) -> dict[tuple[float, float], float]:
     """The exponent b of x_ci ~ H^b at each (gap, flux): the slope of log x_ci against log H over
-    every heap with an x_ci (seeds pooled), where at least two heights > 0 have one.
+    every heap with an x_ci (seeds pooled), where at least two heights > 0 have one; to 4 decimals
+    (equal x_ci at every height give 0, not the fit's round-off).
 
     Examples
     --------
@@ -106,7 +107,7 @@ def height_exponents(rows) -> dict[tuple[float, float], float]:
     for key, pts in sorted(groups.items()):
         h, x = np.array(pts).T
         if len(set(h)) >= 2:
-            out[key] = float(np.polyfit(np.log(h), np.log(x), 1)[0])
+            out[key] = round(float(np.polyfit(np.log(h), np.log(x), 1)[0]), 4) + 0.0   # + 0.0: no -0.0
     return out
 
 
@@ -114,6 +115,7 @@ def plot_height(path: Path, rows: list[dict]) -> None:
     """x_ci against the feeding height H (log-log), one line per gap and flux, seeds as dots, with
     the fitted exponent and the measured H^(1/2) law's slope (H8) for comparison."""
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -133,6 +135,11 @@ def plot_height(path: Path, rows: list[dict]) -> None:
     ax.plot(h, x0 * np.sqrt(h / h[0]), "k--", lw=1.0, label="H$^{1/2}$ (Alonso-Llanes et al. 2017)")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    heights = sorted({float(r["drop_height_cm"]) for r in rows if float(r["drop_height_cm"]) > 0})
+    ax.set_xticks(heights, [f"{v:g}" for v in heights])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+    ax.yaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
     ax.set_xlabel("feeding height H above the heap's top (cm)")
     ax.set_ylabel("x_ci (cm)")
     ax.set_title("x_ci against the feeding height (target H8)", fontsize=9)

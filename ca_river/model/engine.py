@@ -7,8 +7,6 @@ State per cell (all integers, see :mod:`ca_river.model.params` for the units):
 - ``mobile``: the rolling layer's thickness (quanta);
 - ``vel_x``, ``vel_y``: the rolling layer's velocity (its directional memory);
 - ``flight`` (only with saltation): steps a landing grain still flies before it can settle.
-- ``mobile2`` as ``mobile_prev`` (only with rules.deposition_fed_only): the layer right after the
-  last step's exchange, which :mod:`~.terms.deposition`'s fed test reads before pass 1 overwrites it.
 - ``mobile_c``, ``active_c``, ``sub_c`` (only with ``grains.two_sizes``): the coarse quanta of
   the rolling layer, of the static surface's active layer and of the substrate
   (:mod:`~.terms.species`; booked at the start of pass 2, moved with the shares, gathered).
@@ -48,7 +46,7 @@ from ca_river.model.runtime import BACKEND_HELP, BACKEND_NAMES, backend_works, i
 from ca_river.model.params import BLOCK, NEIGH8, Params, seed_key
 from ca_river.model.terms.blocks import ti_block_cell, ti_wake_around
 from ca_river.model.terms.boundaries import ti_inside, ti_is_wall
-from ca_river.model.terms.deposition import ti_confined, ti_fed, ti_pond_rate
+from ca_river.model.terms.deposition import ti_confined, ti_pond_rate
 from ca_river.model.terms.erosion import ti_erosion_draw, ti_lifted
 from ca_river.model.terms.failure import ti_failure_tick, ti_fails, ti_released
 from ca_river.model.terms.friction import ti_bounded, ti_brake, ti_brake_with
@@ -164,8 +162,6 @@ class EngineCore:
         self.use_wall_friction = p.wall_friction_slope > 0
         self.use_skip = p.skip_frozen
         self.use_species = p.two_sizes
-        # rules.deposition_fed_only: mobile2 (the last exchange's layer) is state between steps
-        self.keeps_mobile_prev = bool(p.deposition_fed_only)
 
     def _state_fields(self, p: Params, builder) -> None:
         n = (p.nx, p.ny)
@@ -347,9 +343,6 @@ class EngineCore:
                             limited = True
                             if ti.static(self.kp.deposition_confined):
                                 limited = ti_confined(self, i, j)
-                            if ti.static(self.kp.deposition_fed_only):   # research: a draining pond settles whole
-                                if limited:
-                                    limited = ti_fed(self, i, j, mc)
                             if limited:
                                 dep = ti.cast(ti_pond_rate(self.kp, mc, surface, dep), ti.i32)
                     h_new = hc + dep
@@ -607,8 +600,6 @@ class EngineCore:
             out["flight"] = self.flight.to_numpy()
         if self.use_species:
             out.update(mobile_c=self.mobile_c.to_numpy(), active_c=self.active_c.to_numpy(), sub_c=self.sub_c.to_numpy())
-        if self.keeps_mobile_prev:   # rules.deposition_fed_only reads the last exchange's layer
-            out["mobile_prev"] = self.mobile2.to_numpy()
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
@@ -624,8 +615,6 @@ class EngineCore:
         if self.use_species:   # missing species fields: every grain is fine
             for name in species.FIELDS:
                 getattr(self, name).from_numpy(state.get(name, np.zeros_like(state["static"])).astype(np.int32))
-        if self.keeps_mobile_prev:   # missing: no layer thinned (every pond counts as fed)
-            self.mobile2.from_numpy(state.get("mobile_prev", state["mobile"]).astype(np.int32))
 
     def _wake_all(self) -> None:
         """Every block on the work list of the next step, no wake flag pending."""

@@ -105,8 +105,6 @@ class Params:
     deposition_deficit: bool = True   # terms/deposition.py: the rate scales with (tan Phi1 - s) / tan Phi1
     deposition_confined: bool = False # terms/deposition.py: the rate applies only to layers confined sideways
     deposition_side_quanta: int = 0   # terms/deposition.py: the sideways tolerance (quanta)
-    deposition_fed_only: bool = False # terms/deposition.py: the rate applies only to fed ponds (m >= m after the last exchange); only with the rate on
-    deposition_fed_tol256: int = 0    # terms/deposition.py: how much thinner (1/256 of the layer) a fed pond may be
     wall_friction_slope: int = 0      # hele_shaw: side-wall friction mu_w in slope units; 0: off
     gap_quanta: int = 1               # hele_shaw: the gap w in height quanta
     serial_max_cells: int = 0         # lattices up to this many cells step serially, several steps per launch (CPU)
@@ -179,11 +177,6 @@ def erosion_q16(rate_per_s: float, dt_s: float) -> int:
     return round(min(rate_per_s * dt_s, 1.0) * 65536)
 
 
-def _fed_only(rules: dict, dt: float) -> bool:
-    """rules.deposition_fed_only (research, issue 14): on only where the pond rate is on."""
-    return bool(rules["deposition_fed_only"]) and erosion_q16(rules["deposition_per_s"], dt) > 0
-
-
 def make_params(scene: dict) -> Params:
     """Derive the lattice constants of a resolved scene (see :func:`ca_river.model.scene.resolve_scene`).
 
@@ -235,9 +228,6 @@ def make_params(scene: dict) -> Params:
         thick_quanta=round(rules["thick_cm"] / q_cm), deposition_q16=erosion_q16(rules["deposition_per_s"], dt),
         deposition_deficit=rules["deposition_deficit"], deposition_confined=rules["deposition_confined"],
         deposition_side_quanta=round(rules["deposition_side_cm"] / q_cm),
-        deposition_fed_only=_fed_only(rules, dt),
-        # compiled in, so only with the rule: a tolerance alone must not change a scene's compile key
-        deposition_fed_tol256=round(256 * rules["deposition_fed_tolerance"]) if _fed_only(rules, dt) else 0,
         saltation=salt_on and flight > 0, impact_zone=zone,
         stir_quanta=_stir_quanta(scene, q_cm) if zone else 0,
         stir_until=_stir_until(pour_steps) if zone else 0, quenched_noise=rules["quenched_noise_deg"] > 0,

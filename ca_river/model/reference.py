@@ -95,9 +95,6 @@ class ReferenceStepper:
         self.two_sizes = bool(p.two_sizes)
         if self.two_sizes:   # grains.two_sizes: the coarse quanta of layer, active layer and substrate
             self.mobile_c, self.active_c, self.sub_c = zero.copy(), zero.copy(), zero.copy()
-        # rules.deposition_fed_only: the layer after the last step's exchange (the engine's mobile2, kept between steps)
-        self.fed_only = bool(p.deposition_fed_only)
-        self.mobile_prev = zero.copy() if self.fed_only else None
         self.total_in_c = 0
         self.total_out_c = 0
         self.total_in = 0
@@ -114,8 +111,7 @@ class ReferenceStepper:
         ----------
         state : dict of str to numpy.ndarray
             ``static`` and ``mobile``, optionally ``vel_x``, ``vel_y`` and ``flight``
-            (missing ones are zero), and with rules.deposition_fed_only ``mobile_prev``
-            (missing: ``mobile``).
+            (missing ones are zero).
         """
         zeros = np.zeros(self.shape, dtype=np.int64)
         self.static = np.array(state["static"], dtype=np.int64)
@@ -127,15 +123,13 @@ class ReferenceStepper:
         if self.two_sizes:
             for name in species.FIELDS:
                 setattr(self, name, np.array(state.get(name, zeros), dtype=np.int64))
-        if self.fed_only:   # missing: no layer thinned (as Engine.load_state)
-            self.mobile_prev = np.array(state.get("mobile_prev", self.mobile), dtype=np.int64)
         for name in self._fields():
             if getattr(self, name).shape != self.shape:
                 raise ValueError(f"state[{name!r}] has shape {getattr(self, name).shape}, not {self.shape}")
 
     def _fields(self) -> list[str]:
         return (["static", "mobile", "vel_x", "vel_y"] + (["flight"] if self.use_flight else [])
-                + (list(species.FIELDS) if self.two_sizes else []) + (["mobile_prev"] if self.fed_only else []))
+                + (list(species.FIELDS) if self.two_sizes else []))
 
     def state(self) -> dict[str, np.ndarray]:
         """The lattice state as ``np.int32`` arrays, the same keys as ``Engine.state()``."""
@@ -203,8 +197,6 @@ class ReferenceStepper:
                "vel_x": np.where(active, vx_new, vel_x), "vel_y": np.where(active, vy_new, vel_y)}
         if self.use_flight:
             new["flight"] = np.where(active, fly_new, self.flight)
-        if self.fed_only:   # the engine's mobile2 after pass 1, every cell (walls keep their layer)
-            new["mobile_prev"] = m2
         if self.two_sizes:
             self._gather_coarse(new, coarse)
             step_in_c = self._pour_coarse(step_index, new)
@@ -243,8 +235,6 @@ class ReferenceStepper:
             limited = thick & ~at_rest
             if p.deposition_confined:
                 limited &= deposition.confined(self.masks, p, h, m, self.vel_x, self.vel_y)
-            if self.fed_only:   # research: a draining pond settles whole
-                limited &= deposition.fed(m, self.mobile_prev, self.p.deposition_fed_tol256)
             dep = np.where(limited, deposition.pond_rate(p, m, surface, dep), dep)
         h2, m2 = np.where(stop, h + dep, h2), np.where(stop, m - dep, m2)
         if p.erosion_q16 > 0:

@@ -174,6 +174,10 @@ def collect(evidence: dict, roughness: list[tuple[str, list[float]]]) -> dict[st
                                  "sample; x_ci marked. The paper's text gives no values of its Fig. 9 to draw."),
         "hele_shaw": Figure("hele_shaw", "x_ci against F and w (Fig. 10)", fig(hs, "hele_shaw.png"),
                             paper_hele_shaw(), "One line per gap (seed means, seeds as dots); the paper's point."),
+        "hele_shaw_height": Figure("hele_shaw_height", "x_ci against the feeding height H (H8)",
+                                   fig(evidence.get("hele-shaw-height"), "hele_shaw_height.png"), None,
+                                   "w = 4 mm, one line per flux (seed means, seeds as dots), the fitted exponent "
+                                   "and the H^(1/2) law; x_ci against F is Fig. 10's."),
         "roughness": Figure("roughness", "Surface roughness of the Hele-Shaw heap (Fig. 11)",
                             model_roughness(roughness), paper_roughness(),
                             "rms elevation about a straight line in 12 mm windows, w = 4 mm heaps."),

@@ -264,5 +264,5 @@ TARGETS = [
     Target("H7", "surface roughness (segregation hypothesis)", "rms elevation over 12 mm windows grows from "
            "about 0.1 mm near the top to about 0.3 mm near the foot", "hele-shaw", "roughness"),
     Target("H8", "feeding height held fixed above the apex (Alonso-Llanes et al. 2017)", "the critical size grows "
-           "linearly with F and as the square root of the feeding height H", "hele-shaw", "hele_shaw"),
+           "linearly with F and as the square root of the feeding height H", "hele-shaw", "hele_shaw_height"),
 ]

@@ -21,17 +21,6 @@ or have a free surface no lower than its own less ``rules.deposition_side_cm``
 on the pile the same slow, thick layer the rate carries down the strip sits on the cone's
 top and, not settling, spreads on every side (docs/model.md, "deposition on the pile").
 
-With ``rules.deposition_fed_only`` (research, issue 14; default off) the rate applies only to a
-fed pond: one whose layer did not thin over the last step, m >= m_prev, m_prev its layer right
-after the last step's exchange (pass 1's ``mobile2``, which the engine keeps from step to step
-and :meth:`Engine.state` carries as ``mobile_prev`` while the rule is on, so a resumed run
-continues bit for bit); a draining pond (left in a river's abandoned channel) settles at once as
-without the rate. Why: on the pile the rate kept abandoned channels open, the pond draining
-instead of filling its channel, and the foot kept a second stream; the strip's stream is fed.
-``rules.deposition_fed_tolerance`` (a share of the layer) lets a pond thin by that much and still
-count as fed: the shares' rounding makes a fed stream's layer flicker by a few per cent a step
-(docs/model.md, "Stream switches", the fed-only variant measured).
-
 The rates are in quanta (at most what :mod:`~.settling` would deposit: the layer, up to the Phi0
 capacity), instead of its whole depth at once: the deposition half of the BCRE exchange
 (Bouchaud, Cates, Ravi Prakash, Edwards 1994), the mirror of :mod:`~.erosion` above Phi1.
@@ -88,19 +77,6 @@ def ti_pond_rate(p: ti.template(), mc, surface, dep):
             flat = (p.stop_slope[None] - ti.max(surface, ti.i64(0))) * ti.i64(mc) // p.stop_slope[None]
         rate = ti.min(ti.max(flat * p.deposition_q16[None] // 65536, ti.i64(1)), ti.i64(dep))
     return rate
-
-
-@ti.func
-def ti_fed(eng: ti.template(), i, j, mc):
-    """Whether the layer of ``mc`` quanta on cell (i, j) is fed: not thinner than right after the last
-    step's exchange (``mobile2``, read before pass 1 overwrites it; a sleeping block's equals its layer)."""
-    # thinner by more than the tolerance (in 1/256 of the layer): draining, not the rounding's noise
-    return ti.i64(mc) * 256 >= ti.i64(eng.mobile2[i, j]) * (256 - eng.kp.deposition_fed_tol256)
-
-
-def fed(m, m_prev, tol256=0):
-    """:func:`ti_fed` for every cell; ``m_prev`` the layer after the last step's exchange."""
-    return m.astype(np.int64) * 256 >= m_prev.astype(np.int64) * (256 - tol256)
 
 
 def pond_rate(p, m, surface, dep):
