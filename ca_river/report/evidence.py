@@ -9,10 +9,10 @@ from pathlib import Path
 from ca_river.report.plan import Source, inner_runs, read_table
 from ca_river.running.rundir import RunDir
 
-#: The tables each experiment writes, by experiment name.
+#: The tables each experiment writes, by the report's name for its plan (ExperimentPlan.id).
 TABLES = {"kinematics": ("kinematics.csv",), "phase-diagram": ("phase_diagram.csv", "phase_runs.csv"),
-          "hele-shaw": ("hele_shaw.csv",), "hele-shaw-height": ("hele_shaw.csv",), "convergence": ("convergence.csv", "runs.csv", "seed_scatter.csv"),
-          "segregation": ("segregation.csv",)}
+          "hele-shaw": ("hele_shaw.csv",), "hele-shaw-height": ("hele_shaw.csv",),
+          "convergence": ("convergence.csv", "runs.csv", "seed_scatter.csv"), "segregation": ("segregation.csv",)}
 #: Side files in JSON, by experiment name (the kinematics experiment's omega windows, row by row).
 SIDE_FILES = {"kinematics": ("windows.json",)}
 

@@ -1,6 +1,7 @@
 """The experiments a report needs, the exact command of each, and running or reusing their folders.
 
-A report (full or ``--fast``) runs four experiments through the ``ca-river experiment``
+A report runs its experiments (three in a ``--fast`` one; six plans in a full one, the
+Hele-Shaw cell's twice: gaps and fluxes, and feeding heights) through the ``ca-river experiment``
 command line itself, so that the command a row prints is the one that ran. An experiment
 folder is reused, and nothing is run, when its table holds every point of the plan (and,
 where it has a ``report_plan.json``, that names the same plan; where it keeps its run
@@ -111,7 +112,7 @@ def plans(fast: bool) -> list[ExperimentPlan]:
                        _grid(gap_cm=hs_w, flux_cm3_s=hs_f, seed=hs_s),
                        "about a minute" if fast else "about 15 minutes on 2 cores"),
     ]
-    if not fast:   # the convergence runs take 20 minutes, the two-size heaps 3-10: the full report only
+    if not fast:   # the feeding heights take 5 minutes, the convergence runs 20, the two-size heaps 3-10: full only
         hs_h = (1.0, 2.0, 4.0)   # H8: x_ci against the feeding height at w = 4 mm
         out.append(ExperimentPlan("hele-shaw", "hele_shaw_height", "hele_shaw.csv",
                                   ("--fluxes", "0.125,0.25", "--gaps", "0.4", "--heights", join(hs_h),
