@@ -16,10 +16,11 @@ short of the foot. x_on is the first bin with a plateau.
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import numpy as np
+
+from ca_river.running.rundir import RunDir
 
 
 def plateaus(stalled) -> tuple[np.ndarray, np.ndarray]:
@@ -67,10 +68,9 @@ def main(argv=None) -> None:
     ap.add_argument("--after-s", type=float, default=2.0, help="samples before this time (the first pour) left out")
     args = ap.parse_args(argv)
     for run in args.runs:
-        with open(Path(run) / "timeseries.csv", newline="") as fh:
-            rows = [r for r in csv.DictReader(fh) if float(r["time_s"]) > args.after_s]
-        cols = {k: [float(r[k]) for r in rows] for k in ("time_s", "foot_x_cm", "flow_reach_cm", "stopup_front")}
-        bins = by_bin(cols["time_s"], cols["foot_x_cm"], cols["flow_reach_cm"], cols["stopup_front"],
+        ts = RunDir(Path(run)).timeseries()
+        late = np.asarray(ts["time_s"]) > args.after_s
+        bins = by_bin(*(np.asarray(ts[k])[late] for k in ("time_s", "foot_x_cm", "flow_reach_cm", "stopup_front")),
                       args.min_s, args.short_cm)
         onset = next((b["from_cm"] for b in bins if b["plateaus_per_s"] > 0), None)
         print(f"{run}: x_on {onset if onset is not None else 'none'} cm (first bin with a plateau)")

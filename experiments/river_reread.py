@@ -28,20 +28,25 @@ from ca_river.observe import river
 from ca_river.running.rundir import RunDir
 
 
-def switch_share(ts: dict, onset: int) -> float:
-    """Share of the steps between flowing samples after ``onset`` that are switches to another
-    stream: the river's motion holds while the azimuth moved (:func:`ca_river.observe.river.river_motion_deg`)."""
-    t, az = ts["time_s"][onset:], ts["river_azimuth_deg"][onset:]
+def switched_steps(t, az) -> tuple[np.ndarray, np.ndarray]:
+    """The flowing samples (finite azimuth), and for each step between consecutive ones whether it
+    is a switch to another stream: the river's motion held while the azimuth moved
+    (:func:`ca_river.observe.river.river_motion_deg`, which skips the samples where nothing flows)."""
+    az = np.asarray(az, float)
     ok = np.isfinite(az)
-    if ok.sum() < 2:
-        return math.nan
     held = np.diff(river.river_motion_deg(t, az)[ok]) == 0
-    return float(np.mean(held & (np.diff(az[ok]) != 0)))
+    return ok, held & (np.diff(az[ok]) != 0)
+
+
+def switch_share(ts: dict, onset: int) -> float:
+    """Share of the steps between flowing samples after ``onset`` that are switches to another stream."""
+    ok, switched = switched_steps(ts["time_s"][onset:], ts["river_azimuth_deg"][onset:])
+    return float(np.mean(switched)) if ok.sum() >= 2 else math.nan
 
 
 def by_radius(ts: dict, edges_cm) -> list[tuple[float, float]]:
     """(switch share, median river share) of the samples in each bin [edges[k], edges[k+1]) of the
-    pile's radius; NaN where a bin has fewer than 10 flowing samples.
+    pile's radius; NaN where a bin has fewer than 7 flowing samples.
 
     >>> t = np.arange(8) * 0.5
     >>> ts = {"time_s": t, "river_azimuth_deg": np.array([0, 2, 4, 184, 6, 8, 10, 12.0]),
@@ -49,15 +54,13 @@ def by_radius(ts: dict, edges_cm) -> list[tuple[float, float]]:
     >>> by_radius(ts, [0, 1, 3])   # the step to 184 deg is a switch; the next steps from 4 deg, the river's
     [(nan, nan), (0.14285714285714285, 0.5)]
     """
-    t, az, r = ts["time_s"], ts["river_azimuth_deg"], ts["radius_cm"]
-    ok = np.isfinite(az)
-    t, az, r, share = t[ok], az[ok], r[ok], np.asarray(ts["river_share"])[ok]
-    held = (np.diff(river.river_motion_deg(t, az)) == 0) & (np.diff(az) != 0)
+    ok, switched = switched_steps(ts["time_s"], ts["river_azimuth_deg"])
+    r, share = np.asarray(ts["radius_cm"])[ok], np.asarray(ts["river_share"])[ok]
     out = []
     for lo, hi in zip(edges_cm[:-1], edges_cm[1:]):
         step = (r[1:] >= lo) & (r[1:] < hi)
         sample = (r >= lo) & (r < hi)
-        out.append((float(held[step].mean()), float(np.nanmedian(share[sample])))
+        out.append((float(switched[step].mean()), float(np.nanmedian(share[sample])))
                    if step.sum() >= 7 and sample.sum() >= 7 else (math.nan, math.nan))
     return out
 

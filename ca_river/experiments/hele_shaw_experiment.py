@@ -66,15 +66,14 @@ def run_hele_shaw(out: Path, *, fluxes=(0.125, 0.25, 0.5), gaps=(0.4, 0.8, 1.2),
                   values={**values, "run.seed": [int(s) for s in seeds]})
     sweep_rows = run_sweep(sweep, out / "sweep", executor=executor, workers=workers, scheduler=scheduler,
                            resume=resume, force=not resume, progress=progress)
+    scene_height = sweep.scene_for({})["source"]["drop_height_cm"] if heights is None else None
     rows = []
     for srow in sweep_rows:
         run_dir = Path(srow["run_dir"])
         hs = measure_cell(run_dir)
-        height = srow.get("source.drop_height_cm")
-        if height is None:   # the scene's own height, from the run's resolved scene
-            height = RunDir(run_dir).scene()["source"]["drop_height_cm"]
-        row = {"gap_cm": srow["boundary.gap_cm"], "flux_cm3_s": srow["source.flux_cm3_s"], "drop_height_cm": height,
-               "seed": srow["run.seed"], "run_dir": str(run_dir)}
+        row = {"gap_cm": srow["boundary.gap_cm"], "flux_cm3_s": srow["source.flux_cm3_s"],
+               "drop_height_cm": srow.get("source.drop_height_cm", scene_height), "seed": srow["run.seed"],
+               "run_dir": str(run_dir)}
         for key in COLUMNS[4:-1]:
             value = hs.get(key)
             row[key] = "" if value is None or (isinstance(value, float) and not math.isfinite(value)) else value
@@ -140,9 +139,17 @@ def plot_height(path: Path, rows: list[dict]) -> None:
     ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
     ax.yaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-    ax.set_xlabel("feeding height H above the heap's top (cm)")
-    ax.set_ylabel("x_ci (cm)")
-    ax.set_title("x_ci against the feeding height (target H8)", fontsize=9)
+    _finish(fig, ax, path, "feeding height H above the heap's top (cm)", "x_ci (cm)",
+            "x_ci against the feeding height (target H8)")
+
+
+def _finish(fig, ax, path: Path, xlabel: str, ylabel: str, title: str) -> None:
+    """Label, title and legend the axes, and write the figure to ``path``."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -206,11 +213,6 @@ def plot_hele_shaw(path: Path, rows: list[dict], phase_diagram: Path | None = No
             if pts:
                 r, f = np.array(pts).T
                 ax.plot(r, f, "k" + style, lw=1.2, label=f"sandpile {key[:2].upper()} (model)")
-    ax.set_xlabel("heap length at the transition x_ci (cm)")
-    ax.set_ylabel("flux F (cm$^3$/s)")
-    ax.set_title("continuous (left) to intermittent (right): Hele-Shaw cell", fontsize=9)
-    ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, path, "heap length at the transition x_ci (cm)", "flux F (cm$^3$/s)",
+            "continuous (left) to intermittent (right): Hele-Shaw cell")
 
