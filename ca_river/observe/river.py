@@ -39,7 +39,7 @@ __all__ = [
     "Step", "RiverTracker", "bin_centres_deg", "frame_angles_deg", "foot_flux_by_azimuth",
     "river_azimuth_deg", "river_share", "footprint_radius_by_azimuth", "helicoid_jump",
     "height_by_azimuth", "height_step", "slope_by_azimuth", "river_frame", "crater_crest",
-    "theta_c_deg", "SWITCH_DEG", "SWITCH_RAD_S", "is_switch", "river_step_deg", "river_motion_deg",
+    "theta_c_deg", "crest_screw_fit", "SCREW_MIN_POINTS", "SWITCH_DEG", "SWITCH_RAD_S", "is_switch", "river_step_deg", "river_motion_deg",
 ]
 
 #: A step of the river's azimuth between two flowing samples larger than SWITCH_DEG and
@@ -713,3 +713,84 @@ def theta_c_deg(crest_by_azimuth_in_river_frame, threshold_cm: float) -> float:
     frac = (threshold_cm - lo) / (hi - lo) if np.isfinite(lo) and hi > lo else 1.0
     frac = min(max(frac, 0.0), 1.0)
     return float(((m - 1 + frac) * 360.0 / bins) % 360.0)
+
+
+#: The fewest entries of the crest's sector (theta_c, 360) a screw fit is made over (30 degrees of
+#: a 72-bin profile): fewer give a slope from a couple of bins, which says nothing about a screw.
+SCREW_MIN_POINTS = 6
+
+
+def crest_screw_fit(angle_deg, crest_cm, theta_c_deg: float, min_points: int = SCREW_MIN_POINTS) -> dict:
+    """Least-squares line of the crest's height above the centre against the angle behind the river
+    (radians) over the sector ``theta_c_deg < theta < 360``: the screw's azimuthal slope.
+
+    The entries within one entry's width (360 / len(angle_deg) degrees) past ``theta_c_deg`` are
+    left out of the line: a profile by azimuth averages each bin and :func:`river_frame`
+    interpolates between bins, so the crest's rise at theta_c is smeared over that width, and the
+    entry on it is part rise, part crest (on a planted 5-deg profile it pulled the slope 10 % off).
+    They count in ``share_above_centre`` and ``mean_cm``, which are over the whole sector.
+
+    The kinematic picture (the paper's model section) has the crest frozen in the lab frame while
+    the pile's top rises at h' and the river turns at omega, so over the sector
+    ``d(delta h)/d(theta) = -h'/omega`` (theta in radians, growing behind the river).
+
+    Parameters
+    ----------
+    angle_deg, crest_cm : array_like
+        A crest profile in the river's frame (:func:`frame_angles_deg`, :func:`crater_crest` through
+        :func:`river_frame`).
+    theta_c_deg : float
+        Where the crest begins (:func:`theta_c_deg`); NaN: no crest, no sector.
+    min_points : int
+        The fewest finite entries in the sector a line is fitted through.
+
+    Returns
+    -------
+    dict
+        ``slope_cm_rad`` (cm per radian), its standard error ``slope_err_cm_rad``,
+        ``intercept_cm`` (the line at theta = 0), ``r2`` (its coefficient of determination; NaN for
+        a flat sector), ``points`` (entries the line went through), ``share_above_centre`` (share
+        of the sector's entries with the crest above the centre, > 0) and ``mean_cm`` (their mean
+        height); ``reason`` says why a slope is NaN (no sector, too few entries), else ``""``.
+
+    Examples
+    --------
+    A planted screw, 0.3 cm at 150 degrees falling 0.02 cm per radian to 360, none before:
+
+    >>> ang = frame_angles_deg(72)
+    >>> crest = np.where(ang > 150, 0.3 - 0.02 * np.radians(ang - 150), 0.0)
+    >>> fit = crest_screw_fit(ang, crest, 150.0)
+    >>> round(fit["slope_cm_rad"], 6), round(fit["r2"], 6), fit["points"], fit["share_above_centre"]
+    (-0.02, 1.0, 41, 1.0)
+    >>> crest_screw_fit(ang, crest, float("nan"))["reason"]
+    'no crest (theta_c undefined): no sector to fit'
+    >>> crest_screw_fit(ang, crest, 330.0)["reason"]
+    'only 5 entries of the crest profile in 335 <= theta < 360 deg (a line needs 6)'
+    """
+    ang = np.asarray(angle_deg, dtype=np.float64)
+    v = np.asarray(crest_cm, dtype=np.float64)
+    nan = float("nan")
+    out = {"slope_cm_rad": nan, "slope_err_cm_rad": nan, "intercept_cm": nan, "r2": nan, "points": 0,
+           "share_above_centre": nan, "mean_cm": nan, "reason": ""}
+    if not np.isfinite(theta_c_deg):
+        out["reason"] = "no crest (theta_c undefined): no sector to fit"
+        return out
+    sector = (ang > theta_c_deg) & (ang < 360.0) & np.isfinite(v)
+    if sector.any():
+        out["share_above_centre"] = float(np.mean(v[sector] > 0.0))
+        out["mean_cm"] = float(np.mean(v[sector]))
+    sel = sector & (ang >= theta_c_deg + 360.0 / max(ang.size, 1))
+    x, y = np.radians(ang[sel]), v[sel]
+    out["points"] = int(sel.sum())
+    if out["points"] < max(3, min_points):
+        out["reason"] = (f"only {out['points']} entries of the crest profile in "
+                         f"{theta_c_deg + 360.0 / max(ang.size, 1):.3g} <= theta < 360 deg (a line needs "
+                         f"{max(3, min_points)})")
+        return out
+    slope, intercept = np.polyfit(x, y, 1)
+    residual = y - (slope * x + intercept)
+    sxx = float(np.sum((x - x.mean()) ** 2))
+    out.update(slope_cm_rad=float(slope), intercept_cm=float(intercept),
+               slope_err_cm_rad=float(np.sqrt(np.sum(residual ** 2) / (len(x) - 2) / sxx)),
+               r2=float(1.0 - np.sum(residual ** 2) / np.sum((y - y.mean()) ** 2)) if np.ptp(y) > 0 else nan)
+    return out
