@@ -37,7 +37,8 @@ EXPERIMENT_HELP = {
                   "ca-river experiment stability --fast", ("fast", "threads")),
     "kinematics": ("The revolving river against the paper's laws: piles at several fluxes and seeds (and one "
                    "cylinder); direction, turns after onset, omega against r and t, the mass-balance ratio, "
-                   "slopes and theta_c (kinematics.csv and figures).",
+                   "slopes, theta_c and the crest's screw against -h'/omega over the last turn (kinematics.csv and "
+                   "figures).",
                    "Running time: the default set (3 fluxes x 2 seeds + 1 cylinder, 200 s each) took about 11 "
                    "minutes on 2 cores (docs/model.md); --fast: 2 fluxes, 1 seed, 120 s.",
                    "ca-river experiment kinematics --fluxes 0.5 --seeds 1 --duration 120",

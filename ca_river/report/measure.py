@@ -481,10 +481,42 @@ def _hs_height(ev) -> list[dict]:
     return [r for r in out.rows() if math.isclose(r["gap_cm"], 0.4)] if out else []
 
 
+def _screw_left_out(row) -> str:
+    """Why a pile with a river has no screw fit (from its own columns), or ``""`` where it has one."""
+    from ca_river.observe.river import SCREW_MIN_POINTS
+
+    if _finite(row.get("screw_slope_cm_rad")):
+        return "" if _finite(row.get("screw_ratio")) else "no rise rate or angular velocity over the last turn"
+    if not _finite(row.get("theta_c_deg")):
+        return "no crest, so no sector"
+    if not _finite(row.get("screw_points")):
+        return "no screw fit in the table"
+    return (f"{row.get('screw_points', 0):g} entries in theta_c = {row['theta_c_deg']:.0f} < theta < 360 deg "
+            f"(a line needs {SCREW_MIN_POINTS})")
+
+
 def _k6(ev, scene):
-    return [Check("screw-shaped crater, d(delta h)/d(theta) = -h'/omega", "the screw law", None, [], "", "positive",
-                  reason="the kinematics experiment draws the crest against azimuth at the end of each run "
-                         "(crater.png) but does not measure the crest's rise rate h' along it")]
+    rivers, why = _rivers(ev), _no_river(ev)
+    if rivers and not any("screw_ratio" in r for r in rivers):
+        return [Check("the crater's screw, d(delta h)/d(theta) = -h'/omega", "the screw law", None, [], "",
+                      "screw_ratio", reason="the kinematics table has no screw columns (written before K6 was "
+                                            "measured): re-run the experiment")]
+    fitted = [r for r in rivers if _finite(r.get("screw_ratio"))]
+    left = [f"F = {r['flux_cm3_s']:g}, seed {r['seed']:g}, {r['boundary']}: {_screw_left_out(r)}" for r in rivers
+            if _screw_left_out(r)]
+    left_text = f"; left out: {'; '.join(left)}" if left and fitted else ""
+    if rivers and not fitted:
+        why = "no pile with a river has a screw fit: " + "; ".join(left)
+    r2 = _column(fitted, "screw_r2")
+    quality = f", the fits' median R^2 {np.median(r2):.2f}" if r2 else ""
+    return [Check("share of the crest's 5-deg entries above the centre over theta_c < theta < 360 deg",
+                  "the crest slightly above the centre there", None, _column(rivers, "crest_share_above_centre"),
+                  "", "crest_cover", reason=why),
+            Check(f"the crest's azimuthal slope d(delta h)/d(theta) over theta_c < theta < 360 deg (least "
+                  f"squares{quality}{left_text})", "negative: the crest falls behind the river", None,
+                  _column(fitted, "screw_slope_cm_rad"), "cm/rad", "negative", reason=why),
+            Check("that slope / (-h'/omega), h' the pile's top rising and omega the river turning over its last "
+                  "turn", "1", 1.0, _column(fitted, "screw_ratio"), "", "screw_ratio", reason=why)]
 
 
 MEASURES = {

@@ -57,6 +57,10 @@ TOLERANCES = {
                                               "on the law without a fit error)"),
     "omega_t_exponent": Tolerance("abs", 0.1, "chosen here: 15 % of the law's exponent -2/3"),
     "law_ratio": Tolerance("rel", 0.3, "chosen here: delta_r is known to 25 % (K5) and tan Phi0 to 3 %"),
+    "screw_ratio": Tolerance("rel", 0.3, "chosen here: as K7's ratio to its law (30 %); the paper states the "
+                                         "screw law without measuring it"),
+    "crest_cover": Tolerance("min", 0.9, "chosen here: the paper's crest over the whole sector theta_c < theta < "
+                                         "360 deg, read as at least 90 % of its 5-deg entries above the centre"),
     "r_exponent": Tolerance("abs", 0.02, "chosen here: 6 % of 1/3, ten times the model's seed scatter "
                                          "(docs/convergence/seed_scatter.csv)"),
     "r_ratio": Tolerance("rel", 0.05, "chosen here: the cone's volume with Phi0 known to 0.5 deg (3 % in tan)"),
