@@ -36,7 +36,8 @@ HISTORY = {
        "made the river scene steady in 5 seeds of 7 and opened the continuous window on grown piles",
     10: "session 11: rate-limited deposition of thick, sideways-confined ponds (rules.deposition_per_s "
         "13.545 /s, 0.03 per default step, a constant rate, rules.deposition_confined with "
-        "deposition_side_cm 0.008), which made x_ci grow as F^1.06 in the strip and the continuous "
+        "deposition_side_cm 0.008), which made x_ci grow as F^1.06 in the strip on seeds 1-2 (F^0.69 on "
+        "seeds 3-4, session 13) and the continuous "
         "window wide at F = 1 and absent above, at the cost of omega ~ r^-2 in the 300-s piles",
 }
 
