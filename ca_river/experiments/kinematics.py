@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ca_river.observe import regimes, river
-from ca_river.running.io import write_csv
+from ca_river.running.io import read_npz, write_csv
 from ca_river.running.rundir import RunDir
 from ca_river.observe.observables import impact_centre
 
@@ -215,9 +215,6 @@ def turn_rate_rad_s(time_s, motion_deg, start: int) -> float:
 def centre_rise_cm_s(run: RunDir, from_s: float) -> float:
     """Rise rate of the static surface at the impact centre over the snapshots from ``from_s`` on
     (cm/s; NaN with fewer than three)."""
-    from ca_river.observe.observables import impact_centre
-    from ca_river.running.io import read_npz
-
     scene = run.scene()
     times, heights = [], []
     for path in run.snapshots():
