@@ -22,7 +22,7 @@ def _load(name: str):
 
 
 @pytest.mark.parametrize("name", ["hele_shaw_delta", "hele_shaw_screen", "hele_shaw_fronts", "hele_shaw_jet",
-                                  "hele_shaw_toe", "pile_by_radius", "pile_rolling", "river_reread"])
+                                  "hele_shaw_toe", "pile_by_radius", "pile_rolling", "pile_speed", "river_reread"])
 def test_the_scripts_examples_run(name):
     result = doctest.testmod(_load(name))
     assert result.attempted > 0 and result.failed == 0
