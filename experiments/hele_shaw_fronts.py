@@ -274,8 +274,22 @@ def sample_heap(sets: list[str], t0_s: float, duration_s: float, every: int, rea
         ``reach`` (cells, per sample), ``downhill_cm_s`` (per sample), ``toe_cm`` (first and
         last sample), ``dt_s`` (between samples) and ``dx_cm``.
     """
+    reach, downhill, toe = [], [], []
+    for p, _, st in _stepped_states(sets, t0_s, duration_s, every):
+        m = st["mobile"].astype(np.int64)
+        r, v = _reach_and_downhill(p, m, st["vel_x"], reach_cm)
+        reach.append(r)
+        downhill.append(v)
+        toe.append(int(np.nonzero((st["static"] + m).sum(axis=1) > 0)[0].max()) * p.dx_cm)
+    return {"reach": np.array(reach), "downhill_cm_s": np.array(downhill), "toe_cm": (toe[0], toe[-1]),
+            "dt_s": every * p.dt_s, "dx_cm": p.dx_cm}
+
+
+def _stepped_states(sets: list[str], t0_s: float, duration_s: float, every: int):
+    """Run the ``hele_shaw`` scene with ``sets`` to ``t0_s``, then yield (params, resolved scene,
+    state) every ``every`` steps for ``duration_s`` (at least once)."""
     from ca_river.model.engine import Engine, init_taichi
-    from ca_river.model.params import VEL_ONE, make_params
+    from ca_river.model.params import make_params
     from ca_river.model.scene import load_scene
 
     resolved, _ = load_scene("hele_shaw", sets)
@@ -283,19 +297,20 @@ def sample_heap(sets: list[str], t0_s: float, duration_s: float, every: int, rea
     p = make_params(resolved)
     eng = Engine(p)
     eng.advance(int(round(t0_s / p.dt_s)))
-    per_cm_s = p.dt_s / p.dx_cm * VEL_ONE
-    reach, downhill, toe = [], [], []
     for _ in range(max(1, int(duration_s / (p.dt_s * every)))):
-        st = eng.state()
-        m = st["mobile"].astype(np.int64)
-        wet = np.nonzero(m.mean(axis=1) * p.q_cm > reach_cm)[0]
-        reach.append(int(wet.max()) if wet.size else 0)
-        total = m.sum()
-        downhill.append(float((m * st["vel_x"]).sum()) / total / per_cm_s if total else 0.0)
-        toe.append(int(np.nonzero((st["static"] + m).sum(axis=1) > 0)[0].max()) * p.dx_cm)
+        yield p, resolved, eng.state()
         eng.advance(every)
-    return {"reach": np.array(reach), "downhill_cm_s": np.array(downhill), "toe_cm": (toe[0], toe[-1]),
-            "dt_s": every * p.dt_s, "dx_cm": p.dx_cm}
+
+
+def _reach_and_downhill(p, mobile, vel_x, reach_cm: float) -> tuple[int, float]:
+    """The flow's reach (the farthest cell whose gap-mean rolling layer exceeds ``reach_cm``; 0
+    without one) and the mass-weighted mean downhill velocity of all rolling mass (cm/s)."""
+    from ca_river.model.params import VEL_ONE
+
+    wet = np.nonzero(mobile.mean(axis=1) * p.q_cm > reach_cm)[0]
+    total = mobile.sum()
+    downhill = float((mobile * vel_x).sum()) / total / (p.dt_s / p.dx_cm * VEL_ONE) if total else 0.0
+    return (int(wet.max()) if wet.size else 0), downhill
 
 
 def freeze_track(static_cm, start: int, stop: int, anchor_cell: int, fraction: float,
@@ -333,30 +348,17 @@ def sample_profiles(sets: list[str], t0_s: float, duration_s: float, every: int,
         ``reach`` (cells), ``downhill_cm_s``, ``dt_s`` (between samples), ``dx_cm``, ``gap_cm``
         and ``flux_cm3_s``.
     """
-    from ca_river.model.engine import Engine, init_taichi
-    from ca_river.model.params import VEL_ONE, make_params
-    from ca_river.model.scene import load_scene
     from ca_river.observe.hele_shaw import foot_position_cm
 
-    resolved, _ = load_scene("hele_shaw", sets)
-    init_taichi("cpu", 1)
-    p = make_params(resolved)
-    eng = Engine(p)
-    eng.advance(int(round(t0_s / p.dt_s)))
-    per_cm_s = p.dt_s / p.dx_cm * VEL_ONE
-    line = resolved["observe"]["line_height_cm"]
     static, mobile, foot, reach, downhill = [], [], [], [], []
-    for _ in range(max(1, int(duration_s / (p.dt_s * every)))):
-        st = eng.state()
+    for p, resolved, st in _stepped_states(sets, t0_s, duration_s, every):
         s, m = st["static"].astype(np.int64), st["mobile"].astype(np.int64)
         static.append(s.mean(axis=1) * p.q_cm)
         mobile.append(m.mean(axis=1) * p.q_cm)
-        foot.append(foot_position_cm((s[:, 0] + m[:, 0]) * p.q_cm, p.dx_cm, line))
-        wet = np.nonzero(mobile[-1] > reach_cm)[0]
-        reach.append(int(wet.max()) if wet.size else 0)
-        total = m.sum()
-        downhill.append(float((m * st["vel_x"]).sum()) / total / per_cm_s if total else 0.0)
-        eng.advance(every)
+        foot.append(foot_position_cm((s[:, 0] + m[:, 0]) * p.q_cm, p.dx_cm, resolved["observe"]["line_height_cm"]))
+        r, v = _reach_and_downhill(p, m, st["vel_x"], reach_cm)
+        reach.append(r)
+        downhill.append(v)
     n = len(reach)
     return {"time_s": np.arange(n) * every * p.dt_s, "static_cm": np.array(static), "mobile_cm": np.array(mobile),
             "foot_cm": np.array(foot), "reach": np.array(reach), "downhill_cm_s": np.array(downhill),
