@@ -72,9 +72,10 @@ def measure(t0_s: float, t1_s: float, seed: int, sets: list[str]) -> dict:
 
 
 def _lands_moving(p) -> bool:
-    """Whether the jet's grains land with a speed (saltation, or M3's ``rules.impact_momentum``
-    where the code has it: commit bb79320 holds it)."""
-    return bool(p.saltation or getattr(p, "impact", False))
+    """Whether the jet's grains land with a speed (saltation's flight counter or its stirred jet
+    cells, ``rules.impact_zone``, or M3's ``rules.impact_momentum`` where the code has it: commit
+    bb79320 holds it)."""
+    return bool(p.saltation or p.impact_zone or getattr(p, "impact", False))
 
 
 def main(argv: list[str] | None = None) -> None:
