@@ -239,3 +239,30 @@ def test_erosion_below_one_quantum_a_step_is_not_lost():
     assert excess * p.erosion_q16 // 65536 == 0, "the case where a floor lifts nothing"
     expected = excess * p.erosion_q16 / 65536 * (p.nx - 4) * (p.ny - 4)
     assert abs(lifted - expected) < 0.15 * expected, (lifted, expected)
+
+
+@pytest.mark.xfail(strict=True, reason="known lattice artifact, not fixed: a drop towards a wall reads as 0, so a "
+                   "cell beside a plate is driven along it by 6/8 of the slope (docs/model.md, 'The flow made fast', "
+                   "'The plates' gravity'); strict, so the repair shows here")
+def test_a_layer_beside_a_plate_is_driven_as_one_between_the_plates():
+    # a thick sheet on a 36 deg plane down a 4-mm Hele-Shaw cell (four cells across), one step
+    # of the numpy reference: the speed each cell's layer has after gravity and friction (today
+    # -24 units beside the plates, +12 between them; with the probe's mirrored drops +12 in all)
+    from ca_river.model.params import make_params
+    from ca_river.model.reference import ReferenceStepper
+    from ca_river.model.scene import load_scene
+
+    scene, _ = load_scene("hele_shaw", ["lattice.size_cm=3", "rules.erosion_per_s=0", "source.flux_cm3_s=0.0001"])
+    p = make_params(scene)
+    ref = ReferenceStepper(p)
+    qpc = round(p.dx_cm / p.q_cm)
+    rise = np.rint((p.nx - 1 - np.arange(p.nx)) * np.tan(np.radians(36.0)) * qpc).astype(np.int64) + 4 * qpc
+    static = np.repeat(rise[:, None], p.ny, axis=1)
+    full = np.ones_like(static)
+    v0 = round(0.3 * p.vmax)
+    ref.load_state({"static": static, "mobile": 400 * full, "vel_x": v0 * full, "vel_y": 0 * full})
+    ref.step(0)
+    row = p.nx // 2
+    gain = np.hypot(ref.scratch["vel2_x"][row], ref.scratch["vel2_y"][row]) - v0   # plate, inside, inside, plate
+    assert gain[1] > 0 and gain[2] > 0                # between the plates the sheet speeds up (+12 units)
+    assert abs(gain[0] - gain[1]) <= 0.1 * gain[1] and abs(gain[3] - gain[2]) <= 0.1 * gain[2], gain.tolist()
