@@ -198,14 +198,17 @@ def _sheet_on_plane(courant, slope_deg, sets=()):
     covered by a 400-quanta sheet launched down the fall line at 0.3 vmax."""
     eng = build(["boundary.kind=box", "lattice.size_cm=4", "source.flux_cm3_s=0", "rules.quenched_noise_deg=0",
                  f"numerics.courant={courant}", *sets])
-    p = eng.p
+    eng.load_state(_sheet_state(eng.p, slope_deg))
+    return eng
+
+
+def _sheet_state(p, slope_deg):
+    """Static ground falling at ``slope_deg`` along +i, under a 400-quanta sheet moving down it at 0.3 vmax."""
     qpc = round(p.dx_cm / p.q_cm)
     rise = np.rint((p.nx - 1 - np.arange(p.nx)) * np.tan(np.radians(slope_deg)) * qpc).astype(np.int32) + 4 * qpc
     static = np.repeat(rise[:, None], p.ny, axis=1)
     full = np.ones_like(static)
-    eng.load_state({"static": static, "mobile": 400 * full, "vel_x": round(0.3 * p.vmax) * full,
-                    "vel_y": 0 * full})
-    return eng
+    return {"static": static, "mobile": 400 * full, "vel_x": round(0.3 * p.vmax) * full, "vel_y": 0 * full}
 
 
 def test_a_sheet_on_a_plane_accelerates_alike_at_either_courant_number():
@@ -247,22 +250,19 @@ def test_erosion_below_one_quantum_a_step_is_not_lost():
 def test_a_layer_beside_a_plate_is_driven_as_one_between_the_plates():
     # a thick sheet on a 36 deg plane down a 4-mm Hele-Shaw cell (four cells across), one step
     # of the numpy reference: the speed each cell's layer has after gravity and friction (today
-    # -24 units beside the plates, +12 between them; with the probe's mirrored drops +12 in all)
+    # -25 units beside the plates, +11 between them; with the probe's mirrored drops +11 in all)
     from ca_river.model.params import make_params
     from ca_river.model.reference import ReferenceStepper
     from ca_river.model.scene import load_scene
 
-    scene, _ = load_scene("hele_shaw", ["lattice.size_cm=3", "rules.erosion_per_s=0", "source.flux_cm3_s=0.0001"])
+    scene, _ = load_scene("hele_shaw", ["lattice.size_cm=3", "rules.erosion_per_s=0", "source.flux_cm3_s=0.0001",
+                                        "rules.quenched_noise_deg=0"])
     p = make_params(scene)
     ref = ReferenceStepper(p)
-    qpc = round(p.dx_cm / p.q_cm)
-    rise = np.rint((p.nx - 1 - np.arange(p.nx)) * np.tan(np.radians(36.0)) * qpc).astype(np.int64) + 4 * qpc
-    static = np.repeat(rise[:, None], p.ny, axis=1)
-    full = np.ones_like(static)
-    v0 = round(0.3 * p.vmax)
-    ref.load_state({"static": static, "mobile": 400 * full, "vel_x": v0 * full, "vel_y": 0 * full})
+    ref.load_state(_sheet_state(p, 36.0))
     ref.step(0)
     row = p.nx // 2
-    gain = np.hypot(ref.scratch["vel2_x"][row], ref.scratch["vel2_y"][row]) - v0   # plate, inside, inside, plate
-    assert gain[1] > 0 and gain[2] > 0                # between the plates the sheet speeds up (+12 units)
+    speed = np.hypot(ref.scratch["vel2_x"][row], ref.scratch["vel2_y"][row])
+    gain = speed - round(0.3 * p.vmax)                # across the gap: plate, inside, inside, plate
+    assert gain[1] > 0 and gain[2] > 0                # between the plates the sheet speeds up (+11 units)
     assert abs(gain[0] - gain[1]) <= 0.1 * gain[1] and abs(gain[3] - gain[2]) <= 0.1 * gain[2], gain.tolist()
